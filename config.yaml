@@ -1,0 +1,240 @@
+# semnav configuration. Every parameter of the paper (../shared/SPEC.md) lives here, with its unit in
+# the key name ([Hz] _hz, [s] _s, [m] _m, [m/s] _mps, [rad/s] _radps, [deg] _deg).
+# Validate with `semnav config check config.yaml`; override with `--set key.path=value` or
+# SEMNAV__KEY__PATH=value. Unknown keys are errors. Field docs: semnav/config/schema.py.
+
+logging:
+  level: info
+  format: auto
+
+rates:
+  tasks:
+    observation_hz: 10.0
+    generator_hz: 0.5
+    segmentation_hz: 2.5
+    reevaluation_hz: 2.5
+    planner_hz: 50.0
+    status_hz: 1.0
+    outputs_hz: 2.0
+  inputs:
+    lidar:
+      rate_hz: 10.0
+      timeout_s: 1.0
+    camera:
+      rate_hz: 10.0
+      timeout_s: 1.0
+    odom:
+      rate_hz: 50.0
+      timeout_s: 0.2
+    gps:
+      rate_hz: 5.0
+      timeout_s: 2.0
+
+robot:
+  height_m: 0.8
+  footprint_m: 0.9
+  max_speed_mps: 2.0
+  min_speed_mps: -0.5
+  max_yaw_rate_radps: 1.5
+  max_accel_mps2: 1.0
+  max_yaw_accel_radps2: 3.0
+
+lidar:
+  beams: 64
+  vertical_fov_deg: 33.2
+  columns: 1024
+  min_range_m: 0.3
+  max_range_m: 60.0
+  dropout: 0.02
+  range_noise_m: 0.01
+  T_base_lidar:
+  - [1.0, 0.0, 0.0, 0.1]
+  - [0.0, 1.0, 0.0, 0.0]
+  - [0.0, 0.0, 1.0, 0.85]
+  - [0.0, 0.0, 0.0, 1.0]
+
+camera:
+  width_px: 640
+  height_px: 480
+  fx: 320.0
+  fy: 320.0
+  cx: 320.0
+  cy: 240.0
+  distortion: [0.0, 0.0, 0.0, 0.0, 0.0]
+  T_rc:
+  - [0.0, -1.0, 0.0, 0.0]
+  - [-0.139173, 0.0, -0.990268, 0.939952]
+  - [0.990268, 0.0, -0.139173, -0.221338]
+  - [0.0, 0.0, 0.0, 1.0]
+
+elevation:
+  length_m: 18.0
+  width_m: 18.0
+  x_min_m: -1.0
+  resolution_m: 0.1
+  canopy_factor: 1.5
+
+collision:
+  theta_max_deg: 25.0
+  densify_step_m: 0.1
+  unknown:
+    mode: free
+    range_m: 12.0
+
+selection:
+  gamma: 0.8
+  alpha1: 2.0
+  alpha2: 0.2
+  occlusion_cost: 2.0
+  occlusion_threshold: 2.0
+  out_of_image_cost: 2.0
+  hysteresis: 0.5
+  policy: async
+  scorers:
+  - name: semantic
+    weight: 1.0
+  - name: goal
+    weight: 1.0
+
+segmentation:
+  backend: oracle
+  prompt_template: a photo of a {}
+  classes:
+  - name: pavement
+    cost: 0.0
+  - name: grass
+    cost: 2.0
+  - name: tree
+    cost: 3.0
+  - name: wall
+    cost: 3.0
+  - name: stairs
+    cost: 3.0
+  - name: person
+    cost: 3.0
+  - name: hole
+    cost: 3.0
+  - name: sky
+    cost: 4.0
+  clipseg:
+    model: CIDAS/clipseg-rd64-refined
+    cache_dir: null
+    input_size_px: 352
+    output_size_px: 352
+    precision: auto
+    threads: 2
+  oracle:
+    pixel_flip_prob: 0.01
+    blobs_per_frame: 0.5
+    blob_radius_px: 25.0
+    confusion_prob: 0.02
+
+model:
+  n_clouds: 3
+  n_points: 2560
+  voxel_m: 0.15
+  history_states: 10
+  history_dt_s: 0.5
+  n_waypoints: 12
+  waypoint_dt_s: 1.0
+  feature_dim: 256
+  latent_dim: 512
+  heatmap_resolution_m: 0.2
+  heatmap_size_m: 18.0
+  heatmap_sigma_px: 5.0
+
+generator:
+  kind: navae
+  checkpoint: semnav/assets/navae/campus
+  samples: 200
+  max_accel_mps2: 0.5
+  seg_filter: true
+  device: auto
+  threads: 2
+
+training:
+  lr: 0.001
+  weight_decay: 0.0001
+  lr_decay: 0.9
+  lr_decay_every_epochs: 10
+  epochs: 40
+  batch_size: 32
+  seed: 0
+  loss: lme
+  collision_loss: true
+  collision_weight: 10.0
+  beta:
+    start: 0.0
+    end: 1.0
+    warmup_epochs: 5
+    ramp_epochs: 10
+  pointnet_class_weights: [1.0, 3.0]
+
+labels:
+  r_max_m: 15.0
+  diversity_m: 0.5
+  max_paths: 8
+  sample_dt_s: 0.5
+  speed_mps: 1.2
+
+planner:
+  kind: dwa
+  lookahead_m: 1.5
+  cruise_speed_mps: 1.2
+  clearance_m: 0.3
+  dwa:
+    v_samples: 11
+    w_samples: 21
+    horizon_s: 1.5
+    heading_weight: 1.0
+    progress_weight: 1.0
+    clearance_weight: 0.5
+    speed_weight: 0.3
+
+safety:
+  decel_mps2: 0.5
+  yaw_decel_radps2: 2.0
+  plan_timeout_s: 4.0
+  stop_distance_m: 0.5
+
+recovery:
+  angle_deg: 90.0
+  yaw_rate_radps: 0.6
+
+goal:
+  tolerance_m: 1.5
+
+zenoh:
+  session_config: deploy/zenoh/peer.json5
+  keys:
+    namespace: ''
+    lidar: ouster/points
+    camera: camera/image_raw
+    camera_compressed: camera/image_raw/compressed
+    camera_info: camera/camera_info
+    odom: odometry/filtered
+    goal: goal_pose
+    gps: gps/fix
+    ground_truth_classes: sim/classes
+    cmd_vel: cmd_vel
+    plan: semnav/plan
+    candidates: semnav/candidates
+    cost_image: semnav/cost_image
+  max_payload_bytes: 16777216
+
+recording:
+  enabled: false
+  directory: recordings
+  chunk_size_bytes: 262144
+  chunk_max_s: 1.0
+  rotate_s: 300.0
+
+latency:
+  mode: configured
+  observation_s: 0.01
+  generator_s: 0.10628
+  segmentation_s: 0.398
+  reevaluation_s: 0.003
+  planner_s: 0.0
+
+sim: {}
