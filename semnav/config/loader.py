@@ -139,7 +139,9 @@ def _reason(err: Mapping[str, Any]) -> str:
     }
     if kind in bounds:
         op, key = bounds[kind]
-        return f"must be {op} {ctx.get(key)} (got {got!r})"
+        bound = ctx.get(key)
+        shown = f"{bound:g}" if isinstance(bound, int | float) else bound
+        return f"must be {op} {shown} (got {got!r})"
     if kind == "literal_error":
         return f"must be one of {ctx.get('expected')} (got {got!r})"
     if kind == "value_error":

@@ -1,0 +1,144 @@
+"""The asyncio real-time scheduler (`semnav run`).
+
+Each task runs in its own asyncio task, paced by a RateKeeper on the WallClock. Heavy steps run in
+a thread pool with one worker per heavy task, so a slow segmentation never delays the generator and
+neither ever blocks the 50 Hz planner on the loop (RELIABILITY #4). A step that raises is logged and
+counted; the task goes on with its next period.
+
+Stopping (SIGINT, SIGTERM, or `request_stop`): tasks are cancelled in their registration order,
+each task's `on_stop` runs, then the shutdown hooks run in order (drivers: zero velocity, finish
+the recording, close the zenoh session), all within `stop_timeout_s` (RELIABILITY #15).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import inspect
+import signal
+from collections.abc import Awaitable, Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+from runtime.clock import Clock, WallClock
+from runtime.ratekeeper import RateKeeper
+from runtime.task import Task
+from semnav.log import get_logger
+
+Hook = Callable[[], Any | Awaitable[Any]]
+
+
+class RealtimeScheduler:
+    def __init__(
+        self,
+        tasks: Sequence[Task],
+        clock: Clock | None = None,
+        stop_timeout_s: float = 2.0,
+        handle_signals: bool = True,
+    ):
+        names = [t.name for t in tasks]
+        if len(set(names)) != len(names):
+            raise ValueError(f"task names must be unique (got {names})")
+        self.tasks = list(tasks)
+        self.clock = clock or WallClock()
+        self.stop_timeout_s = stop_timeout_s
+        self.handle_signals = handle_signals
+        self.keepers = {t.name: RateKeeper(t.name, t.rate_hz, log=t.log) for t in self.tasks}
+        self.shutdown_hooks: list[Hook] = []
+        self.loop_hooks: list[Hook] = []  # called once the loop runs (e.g. sd_notify READY)
+        self.stop_reason: str | None = None
+        self._stop = asyncio.Event()
+        self._executor: ThreadPoolExecutor | None = None
+        self.log = get_logger("scheduler")
+
+    def add_shutdown_hook(self, hook: Hook) -> None:
+        self.shutdown_hooks.append(hook)
+
+    def request_stop(self, reason: str = "requested") -> None:
+        if self.stop_reason is None:
+            self.stop_reason = reason
+        self._stop.set()
+
+    def status(self) -> dict[str, Any]:
+        return {
+            t.name: {**self.keepers[t.name].stats(), "errors": t.errors, **t.status()} for t in self.tasks
+        }
+
+    async def _run_task(self, task: Task) -> None:
+        loop = asyncio.get_running_loop()
+        rk = self.keepers[task.name]
+        rk.start(self.clock.now())
+        task.on_start(self.clock.now())
+        while True:
+            await self.clock.sleep_until(rk.next_deadline)
+            t0 = self.clock.now()
+            rk.step_started(t0)
+            try:
+                if task.heavy:
+                    inputs = task.snapshot(t0)
+                    outputs = await loop.run_in_executor(self._executor, task.compute, inputs, t0)
+                    task.publish(outputs, self.clock.now())
+                else:
+                    task.step(t0)
+            except asyncio.CancelledError:
+                raise
+            except Exception as exc:  # a failing step must not take the process down
+                task.errors += 1
+                task.log.error("step failed", error=repr(exc), errors=task.errors, exc_info=True)
+            rk.step_finished(self.clock.now())
+
+    async def run(self, duration_s: float | None = None) -> str:
+        """Run until stopped (signal, request_stop, or `duration_s`). Returns the stop reason."""
+        loop = asyncio.get_running_loop()
+        n_heavy = sum(t.heavy for t in self.tasks)
+        self._executor = ThreadPoolExecutor(max_workers=max(1, n_heavy), thread_name_prefix="semnav-heavy")
+        installed: list[int] = []
+        if self.handle_signals:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
+                    loop.add_signal_handler(sig, self.request_stop, signal.Signals(sig).name)
+                    installed.append(sig)
+        running = [asyncio.create_task(self._run_task(t), name=t.name) for t in self.tasks]
+        for hook in self.loop_hooks:
+            await _call(hook)
+        self.log.info("scheduler started", tasks={t.name: t.rate_hz for t in self.tasks})
+        try:
+            if duration_s is None:
+                await self._stop.wait()
+            else:
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(self._stop.wait(), duration_s)
+                self.request_stop("duration elapsed")
+        finally:
+            await self._shutdown(running)
+            for sig in installed:
+                loop.remove_signal_handler(sig)
+        return self.stop_reason or "stopped"
+
+    async def _shutdown(self, running: list[asyncio.Task[None]]) -> None:
+        self.log.info("stopping", reason=self.stop_reason)
+        deadline = self.clock.now() + self.stop_timeout_s
+        for task, handle in zip(self.tasks, running, strict=True):
+            handle.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await asyncio.wait_for(handle, max(0.01, deadline - self.clock.now()))
+            try:
+                task.on_stop()
+            except Exception as exc:
+                self.log.error("on_stop failed", task=task.name, error=repr(exc))
+        for hook in self.shutdown_hooks:
+            try:
+                await asyncio.wait_for(_call(hook), max(0.05, deadline - self.clock.now()))
+            except Exception as exc:
+                self.log.error("shutdown hook failed", hook=getattr(hook, "__name__", repr(hook)), error=repr(exc))
+        if self._executor is not None:
+            # Do not wait for a compute still running in a worker thread: its result is discarded.
+            self._executor.shutdown(wait=False, cancel_futures=True)
+        self.log.info("stopped", reason=self.stop_reason)
+
+
+async def _call(hook: Hook) -> Any:
+    result = hook()
+    if inspect.isawaitable(result):
+        return await result
+    return result
