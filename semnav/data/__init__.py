@@ -1,0 +1,1 @@
+"""Synthetic training data: labels, sample format, shards, voxelisation."""
