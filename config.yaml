@@ -139,16 +139,21 @@ model:
   waypoint_dt_s: 1.0
   feature_dim: 256
   latent_dim: 512
-  heatmap_resolution_m: 0.2
-  heatmap_size_m: 18.0
-  heatmap_sigma_px: 5.0
+  decoder_hidden: 256        # GRU hidden size of the NaVAE decoder
+  heatmap_resolution_m: 0.2  # I_seg cell [m]
+  heatmap_size_m: 18.0       # I_seg side [m]
+  heatmap_x_min_m: -1.0      # I_seg rear edge [m]: forward-facing like the elevation map
+  heatmap_sigma_px: 5.0      # G_sigma [px]
 
 generator:
   kind: navae
   checkpoint: semnav/assets/navae/campus
   samples: 200
-  max_accel_mps2: 0.5
-  seg_filter: true
+  max_accel_mps2: 0.5       # inference filter [m/s^2] (Sec. III-A.3)
+  accel_mode: speed         # speed: change of |v| between waypoints; vector: |dv| incl. turning
+  seg_filter: true          # drop candidates with a waypoint in non-traversable I_seg
+  seg_threshold: 0.8        # I_seg below this is non-traversable (I_seg: 0 obstacle, 1 unseen, 2 free)
+  velocity_noise: 1.0       # scale of the per-step velocity sampling noise (1 = sample as the paper)
   device: auto
   threads: 2
 
@@ -168,7 +173,12 @@ training:
     end: 1.0
     warmup_epochs: 5
     ramp_epochs: 10
-  pointnet_class_weights: [1.0, 3.0]
+  collision_sigma_px: 2.0       # GK smoothing of the semantic map for L_col [px]
+  collision_soft_weight: 0.25   # M_sem of soft cells (grass, dirt); strict cells = 1
+  val_fraction: 0.1             # fraction of worlds held out for validation
+  pointnet_epochs: 8
+  pointnet_batch_size: 16
+  pointnet_class_weights: [1.0, 3.0]  # traversable, not
 
 labels:
   r_max_m: 15.0

@@ -242,8 +242,10 @@ class ModelConfig(Section):
     waypoint_dt_s: float = Field(1.0, gt=0)
     feature_dim: int = Field(256, gt=0)
     latent_dim: int = Field(512, gt=0)  # N_z
+    decoder_hidden: int = Field(256, gt=0)  # GRU hidden size of the NaVAE decoder
     heatmap_resolution_m: float = Field(0.2, gt=0)
     heatmap_size_m: float = Field(18.0, gt=0)
+    heatmap_x_min_m: float = -1.0  # rear edge of I_seg: forward-facing like the elevation map
     heatmap_sigma_px: float = Field(5.0, gt=0)
 
 
@@ -252,7 +254,11 @@ class GeneratorConfig(Section):
     checkpoint: str = "semnav/assets/navae/campus"
     samples: int = Field(200, gt=0)  # K
     max_accel_mps2: float = Field(0.5, gt=0)  # inference filter (Sec. III-A.3)
+    # speed: |d|v|/dt| between 1 s waypoints (turns allowed); vector: |dv/dt| incl. centripetal
+    accel_mode: Literal["speed", "vector"] = "speed"
     seg_filter: bool = True  # drop candidates falling in non-traversable I_seg
+    seg_threshold: float = Field(0.8, ge=0, le=2)  # a waypoint with I_seg below this is non-traversable
+    velocity_noise: float = Field(1.0, ge=0)  # scale of the per-step velocity sampling noise (1 = paper)
     device: Literal["auto", "cpu", "cuda"] = "auto"
     threads: int = Field(2, ge=1)
 
@@ -276,6 +282,11 @@ class TrainingConfig(Section):
     collision_loss: bool = True  # false = the NoCol ablation
     collision_weight: float = Field(10.0, ge=0)  # lambda
     beta: BetaSchedule = BetaSchedule()
+    collision_sigma_px: float = Field(2.0, gt=0)  # GK: smoothing of the semantic map for L_col [px]
+    collision_soft_weight: float = Field(0.25, ge=0, le=1)  # M_sem value of soft cells (strict = 1)
+    val_fraction: float = Field(0.1, ge=0, lt=1)  # held-out worlds for validation
+    pointnet_epochs: int = Field(8, gt=0)
+    pointnet_batch_size: int = Field(16, gt=0)
     pointnet_class_weights: list[float] = Field(default=[1.0, 3.0])  # traversable, not
 
 
