@@ -1,0 +1,1 @@
+"""Local planning and command safety: DWA, pure pursuit, the obstacle map they share, the safety gate."""

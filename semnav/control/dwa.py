@@ -1,0 +1,100 @@
+"""Dynamic Window Approach local planner (Fox et al. 1997), vectorised over all (v, w) samples.
+
+The window holds the velocities reachable within `window_s` under the acceleration limits. Each
+sample is rolled out at constant (v, w) over `horizon_s` and scored on heading and progress toward
+the look-ahead point on the plan, obstacle clearance from the elevation-derived obstacle map, and
+speed. Samples whose rollout comes closer than half the footprint plus `clearance_m` to an obstacle
+are inadmissible; if none is admissible the planner commands a stop.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from semnav.config.schema import PlannerConfig, RobotConfig
+from semnav.control.obstacles import ObstacleMap
+from semnav.geometry import Pose2D
+
+
+@dataclass(frozen=True)
+class LocalCommand:
+    v_mps: float
+    w_radps: float
+    blocked: bool = False  # no admissible velocity: stop
+
+
+class DWAPlanner:
+    name = "dwa"
+
+    def __init__(self, planner: PlannerConfig, robot: RobotConfig, window_s: float = 0.25, steps: int = 12):
+        self.cfg = planner
+        self.robot = robot
+        self.window_s = window_s
+        self.steps = steps
+
+    def _window(self, v0: float, w0: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        r, d = self.robot, self.cfg.dwa
+        v_hi = min(self.cfg.cruise_speed_mps, v0 + r.max_accel_mps2 * self.window_s)
+        v_lo = max(0.0, v0 - r.max_accel_mps2 * self.window_s)  # forward only while following a plan
+        w_hi = min(r.max_yaw_rate_radps, w0 + r.max_yaw_accel_radps2 * self.window_s)
+        w_lo = max(-r.max_yaw_rate_radps, w0 - r.max_yaw_accel_radps2 * self.window_s)
+        v = np.linspace(v_lo, max(v_lo, v_hi), d.v_samples)
+        w = np.linspace(w_lo, max(w_lo, w_hi), d.w_samples)
+        vv, ww = np.meshgrid(v, w, indexing="ij")
+        return vv.ravel(), ww.ravel()
+
+    def rollouts(self, v: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(S,) velocities -> (S, steps, 3) x, y, yaw in the current base frame (exact arcs)."""
+        t = np.linspace(self.cfg.dwa.horizon_s / self.steps, self.cfg.dwa.horizon_s, self.steps)  # (steps,)
+        yaw = w[:, None] * t[None, :]  # (S, steps)
+        small = np.abs(w) < 1e-6
+        w_safe = np.where(small, 1.0, w)[:, None]
+        x = np.where(small[:, None], v[:, None] * t, v[:, None] / w_safe * np.sin(yaw))
+        y = np.where(small[:, None], 0.0, v[:, None] / w_safe * (1.0 - np.cos(yaw)))
+        return np.stack([x, y, yaw], axis=-1)
+
+    def plan(
+        self,
+        pose: Pose2D,
+        v0: float,
+        w0: float,
+        target_base: NDArray[np.floating],
+        obstacles: ObstacleMap | None,
+    ) -> LocalCommand:
+        """One DWA step toward `target_base` (the look-ahead point, in the current base frame)."""
+        d = self.cfg.dwa
+        v, w = self._window(v0, w0)
+        traj = self.rollouts(v, w)  # (S, steps, 3)
+        tx, ty = float(target_base[0]), float(target_base[1])
+        end = traj[:, -1, :]
+        to_target = np.arctan2(ty - end[:, 1], tx - end[:, 0])
+        heading_err = np.abs((to_target - end[:, 2] + math.pi) % (2 * math.pi) - math.pi) / math.pi  # [0, 1]
+        dist0 = math.hypot(tx, ty)
+        progress = (np.hypot(tx - end[:, 0], ty - end[:, 1]) - dist0) / max(
+            self.cfg.dwa.horizon_s * self.cfg.cruise_speed_mps, 1e-3
+        )
+        if obstacles is not None:
+            pts = pose.to_odom(traj[..., :2])  # (S, steps, 2) in odom
+            clr = obstacles.clearance_at(obstacles.pose.to_base(pts)).min(axis=1)  # (S,)
+        else:
+            clr = np.full(v.shape, 1e3)
+        margin = 0.5 * self.robot.footprint_m + self.cfg.clearance_m
+        admissible = clr > margin
+        # Slower samples are safe longer: also admit stopping in place when nothing else is.
+        clear_term = 1.0 / np.maximum(clr - margin, 0.05)
+        speed = v / max(self.cfg.cruise_speed_mps, 1e-3)
+        cost = (
+            d.heading_weight * heading_err
+            + d.progress_weight * progress
+            + d.clearance_weight * np.minimum(clear_term, 20.0) * 0.05
+            - d.speed_weight * speed
+        )
+        cost = np.where(admissible, cost, np.inf)
+        i = int(np.argmin(cost))
+        if not np.isfinite(cost[i]):
+            return LocalCommand(0.0, 0.0, blocked=True)
+        return LocalCommand(float(v[i]), float(w[i]))

@@ -1,0 +1,60 @@
+"""The local planner's obstacle map, derived from the LiDAR elevation map.
+
+A cell is an obstacle where the height changes by more than `step_m` across a 3x3 neighbourhood
+(a wall, a trunk, a curb, the edge of a hole). Unknown cells are not obstacles here: the collision
+filter's unknown policy already shaped the plan, and the local planner only keeps clear of what it
+sees. `clearance_m` is the distance from each cell to the nearest obstacle cell.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from semnav.geometry import Pose2D
+
+
+@dataclass(frozen=True)
+class ObstacleMap:
+    obstacle: NDArray[np.bool_]  # (H, W), row = x index, col = y index (the elevation map's layout)
+    clearance_m: NDArray[np.float32]  # (H, W) distance to the nearest obstacle cell [m]
+    x_min_m: float
+    y_min_m: float
+    resolution_m: float
+    pose: Pose2D  # odom pose of the base frame the map is in
+
+    def clearance_at(self, xy_base: NDArray[np.floating]) -> NDArray[np.float32]:
+        """Clearance [m] at base-frame points (..., 2) of `self.pose`; off the map counts as clear."""
+        ix = np.floor((xy_base[..., 0] - self.x_min_m) / self.resolution_m).astype(np.int64)
+        iy = np.floor((xy_base[..., 1] - self.y_min_m) / self.resolution_m).astype(np.int64)
+        h, w = self.clearance_m.shape
+        inside = (ix >= 0) & (ix < h) & (iy >= 0) & (iy < w)
+        out = np.full(ix.shape, np.float32(1e3), dtype=np.float32)
+        out[inside] = self.clearance_m[ix[inside], iy[inside]]
+        return out
+
+
+def obstacle_map_from_heights(
+    height_m: NDArray[np.floating],
+    x_min_m: float,
+    y_min_m: float,
+    resolution_m: float,
+    pose: Pose2D,
+    step_m: float = 0.25,
+) -> ObstacleMap:
+    """Obstacle cells where max - min height over 3x3 exceeds `step_m`; NaN (unknown) ignored."""
+    h = np.asarray(height_m, dtype=np.float32)
+    known = np.isfinite(h)
+    kernel = np.ones((3, 3), np.uint8)
+    hi = cv2.dilate(np.where(known, h, -1e4).astype(np.float32), kernel)
+    lo = cv2.erode(np.where(known, h, 1e4).astype(np.float32), kernel)
+    obstacle = known & (hi - lo > step_m) & (hi > -1e3) & (lo < 1e3)
+    free = (~obstacle).astype(np.uint8)
+    if obstacle.any():
+        clearance = cv2.distanceTransform(free, cv2.DIST_L2, 5).astype(np.float32) * resolution_m
+    else:
+        clearance = np.full(h.shape, 1e3, dtype=np.float32)
+    return ObstacleMap(obstacle, clearance, x_min_m, y_min_m, resolution_m, pose)

@@ -1,0 +1,83 @@
+"""The safety gate: the last filter on every velocity command (Nav2 collision_monitor style).
+
+Promises (../shared/RELIABILITY.md):
+- #1/#2: a stale input (per the rate table) or a stale plan ramps the command to zero;
+- #3: that deceleration is bounded by `safety.decel_mps2`, never a step, unless an obstacle is
+  inside the stop distance, which stops at once;
+- #6: a non-finite command never leaves the gate (it is treated as a stop request);
+and always: speed, yaw-rate and acceleration limits. The reason for a stop is logged once per
+episode (when it starts), not at 50 Hz.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from semnav.config.schema import RobotConfig, SafetyConfig
+
+
+@dataclass(frozen=True)
+class GateInputs:
+    v_mps: float
+    w_radps: float
+    stale: tuple[str, ...] = ()  # names of stale inputs (empty when all fresh)
+    plan_stale: bool = False
+    obstacle_in_stop_distance: bool = False
+    hold: str = ""  # another reason to stop with a ramp (goal reached, no plan yet, paused)
+
+
+@dataclass
+class SafetyGate:
+    safety: SafetyConfig
+    robot: RobotConfig
+    log: Any = None
+    v_out: float = 0.0
+    w_out: float = 0.0
+    active_reason: str = ""
+    stops: dict[str, int] = field(default_factory=dict)  # episodes per reason
+
+    def _episode(self, reason: str) -> None:
+        if reason and reason != self.active_reason:
+            self.stops[reason] = self.stops.get(reason, 0) + 1
+            if self.log is not None:
+                self.log.warning("safety stop", reason=reason)
+        elif not reason and self.active_reason and self.log is not None:
+            self.log.info("safety stop cleared", was=self.active_reason)
+        self.active_reason = reason
+
+    def filter(self, x: GateInputs, dt_s: float) -> tuple[float, float, str]:
+        """Returns the gated (v [m/s], w [rad/s]) and the reason it was limited ('' if not)."""
+        reason = ""
+        v_target, w_target = x.v_mps, x.w_radps
+        if not (math.isfinite(v_target) and math.isfinite(w_target)):
+            reason, v_target, w_target = "non-finite command", 0.0, 0.0
+        if x.stale:
+            reason, v_target, w_target = "stale input: " + ",".join(x.stale), 0.0, 0.0
+        elif x.plan_stale:
+            reason, v_target, w_target = "stale plan", 0.0, 0.0
+        elif x.hold:
+            reason, v_target, w_target = x.hold, 0.0, 0.0
+        if x.obstacle_in_stop_distance and v_target > 0:
+            self._episode("obstacle inside stop distance")
+            self.v_out = 0.0
+            self.w_out = _ramp(self.w_out, 0.0 if reason else w_target, self.safety.yaw_decel_radps2 * dt_s)
+            return self.v_out, self.w_out, "obstacle inside stop distance"
+        self._episode(reason)
+        r = self.robot
+        v_target = min(max(v_target, r.min_speed_mps), r.max_speed_mps)
+        w_target = min(max(w_target, -r.max_yaw_rate_radps), r.max_yaw_rate_radps)
+        # Decelerating toward zero uses the safety limit; everything else the robot's limits.
+        slowing = abs(v_target) < abs(self.v_out)
+        dv = (self.safety.decel_mps2 if (reason and slowing) else r.max_accel_mps2) * dt_s
+        dw = (self.safety.yaw_decel_radps2 if reason else r.max_yaw_accel_radps2) * dt_s
+        self.v_out = _ramp(self.v_out, v_target, dv)
+        self.w_out = _ramp(self.w_out, w_target, dw)
+        return self.v_out, self.w_out, reason
+
+
+def _ramp(current: float, target: float, max_step: float) -> float:
+    if target > current:
+        return min(target, current + max_step)
+    return max(target, current - max_step)

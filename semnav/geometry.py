@@ -1,0 +1,91 @@
+"""Planar rigid-body helpers shared by the runtime and the simulator.
+
+A `Pose2D` is the base's pose in the odometry frame. Points are (..., 2) arrays in metres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+EARTH_RADIUS_M = 6_378_137.0  # WGS84 equatorial radius
+
+
+@dataclass(frozen=True)
+class Pose2D:
+    x_m: float
+    y_m: float
+    yaw_rad: float
+
+    def to_base(self, points_odom: ArrayLike) -> NDArray[np.float64]:
+        """Odometry-frame points (..., 2) into this pose's base frame."""
+        p = np.asarray(points_odom, dtype=np.float64)
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        dx, dy = p[..., 0] - self.x_m, p[..., 1] - self.y_m
+        return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+
+    def to_odom(self, points_base: ArrayLike) -> NDArray[np.float64]:
+        """Base-frame points (..., 2) into the odometry frame."""
+        p = np.asarray(points_base, dtype=np.float64)
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        return np.stack(
+            [self.x_m + c * p[..., 0] - s * p[..., 1], self.y_m + s * p[..., 0] + c * p[..., 1]], axis=-1
+        )
+
+    def relative_to(self, other: Pose2D) -> Pose2D:
+        """This pose expressed in `other`'s base frame."""
+        (x, y) = other.to_base([self.x_m, self.y_m])
+        return Pose2D(float(x), float(y), wrap_angle(self.yaw_rad - other.yaw_rad))
+
+    def matrix3(self) -> NDArray[np.float64]:
+        """Homogeneous 3x3 odom <- base transform."""
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        return np.array([[c, -s, self.x_m], [s, c, self.y_m], [0.0, 0.0, 1.0]])
+
+
+def wrap_angle(a: float | NDArray[np.float64]) -> float | NDArray[np.float64]:
+    """Wrap to [-pi, pi)."""
+    return (
+        (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
+        if isinstance(a, np.ndarray)
+        else ((a + math.pi) % (2 * math.pi) - math.pi)
+    )
+
+
+def transform_points3(points: NDArray[np.floating], T: NDArray[np.floating]) -> NDArray[np.float32]:
+    """Apply a 4x4 transform to (N, >=3) points; extra columns (intensity) are kept."""
+    out = np.array(points, dtype=np.float32, copy=True)
+    out[:, :3] = points[:, :3] @ T[:3, :3].T.astype(np.float32) + T[:3, 3].astype(np.float32)
+    return out
+
+
+def planar_to_matrix4(rel: Pose2D) -> NDArray[np.float64]:
+    """4x4 transform for a planar relative pose (z, roll and pitch unchanged)."""
+    T = np.eye(4)
+    T[:3, :3] = [
+        [math.cos(rel.yaw_rad), -math.sin(rel.yaw_rad), 0],
+        [math.sin(rel.yaw_rad), math.cos(rel.yaw_rad), 0],
+        [0, 0, 1],
+    ]
+    T[0, 3], T[1, 3] = rel.x_m, rel.y_m
+    return T
+
+
+def goal_polar(pose: Pose2D, goal_xy_odom: tuple[float, float]) -> tuple[float, float]:
+    """The goal as (rho [m], theta [rad]) in the robot frame (the paper's goal input)."""
+    gx, gy = pose.to_base(goal_xy_odom)
+    return float(math.hypot(gx, gy)), float(math.atan2(gy, gx))
+
+
+def enu_from_latlon(lat_deg: float, lon_deg: float, lat0_deg: float, lon0_deg: float) -> tuple[float, float]:
+    """Local east/north [m] of (lat, lon) around a reference fix; local tangent plane, < 1 cm error at 1 km."""
+    lat0 = math.radians(lat0_deg)
+    d_lat = math.radians(lat_deg - lat0_deg)
+    d_lon = math.radians(lon_deg - lon0_deg)
+    e2 = 6.69437999014e-3
+    rn = EARTH_RADIUS_M / math.sqrt(1 - e2 * math.sin(lat0) ** 2)  # prime vertical radius
+    rm = rn * (1 - e2) / (1 - e2 * math.sin(lat0) ** 2)  # meridional radius
+    return d_lon * rn * math.cos(lat0), d_lat * rm
