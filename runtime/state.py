@@ -1,0 +1,111 @@
+"""What the runtime tasks share: the slot board built from the rate table, and the value types.
+
+Input slots take their staleness timeouts from `rates.inputs`; intermediate results from the rate
+of the task that writes them (fresh = younger than two of its periods, at least the timeout of
+its own inputs) and the plan from `safety.plan_timeout_s`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from runtime.clock import Clock
+from runtime.slots import SlotBoard
+from semnav.config.schema import RootConfig
+from semnav.control.obstacles import ObstacleMap
+from semnav.geometry import Pose2D
+from semnav.selection.elevation import ElevationMap
+
+INPUTS = ("lidar", "camera", "odom", "gps")
+EVENTS = ("goal", "gps_goal", "camera_info", "gt_classes")
+
+
+def make_board(cfg: RootConfig, clock: Clock) -> SlotBoard:
+    r = cfg.rates
+    b = SlotBoard(clock)
+    for name in INPUTS:
+        b.add(name, getattr(r.inputs, name).timeout_s)
+    b.add("goal", None)
+    b.add("gps_goal", None)
+    b.add("camera_info", None)
+    b.add("gt_classes", r.inputs.camera.timeout_s)
+    b.add("observation", max(2.0 / r.tasks.observation_hz, r.inputs.lidar.timeout_s))
+    b.add("elevation", max(2.0 / r.tasks.observation_hz, r.inputs.lidar.timeout_s))
+    b.add("cost_image", max(2.0 / r.tasks.segmentation_hz, r.inputs.camera.timeout_s))
+    b.add("candidates", 2.0 / r.tasks.generator_hz)
+    b.add("plan", cfg.safety.plan_timeout_s)
+    b.add("recovery", None)
+    b.add("command", None)
+    b.add("goal_state", None)
+    b.add("status", None)
+    return b
+
+
+@dataclass(frozen=True)
+class Observation:
+    """Observation processing's output: NaVAE's inputs at one instant."""
+
+    pose: Pose2D  # odom pose of the current base frame
+    stamp: float  # monotonic time [s]
+    clouds: NDArray[np.float32]  # (N_l, N_p, 4) voxelised, in the current base frame, oldest first
+    states: NDArray[np.float32]  # (S, 4) x, y, vx, vy in the current base frame, oldest first
+    goal_odom: tuple[float, float] | None
+    goal_polar: tuple[float, float] | None  # (rho [m], theta [rad]) in the robot frame
+    n_clouds: int  # how many real clouds are behind `clouds` (< N_l right after start)
+
+
+@dataclass(frozen=True)
+class ElevationState:
+    map: ElevationMap  # in the base frame of `pose`
+    obstacles: ObstacleMap
+    pose: Pose2D
+    stamp: float
+
+
+@dataclass(frozen=True)
+class CostImage:
+    """Segmentation's output: I_c aligned with the camera image it came from."""
+
+    cost: NDArray[np.float32]  # (H, W)
+    pose: Pose2D  # odom pose of the base when the image was taken
+    stamp: float
+    backend: str
+    image_seq: int
+
+
+@dataclass(frozen=True)
+class CandidateSet:
+    trajs_odom: NDArray[np.float64]  # (K, T, 2)
+    feasible: NDArray[np.bool_]  # (K,)
+    first_collision: NDArray[np.int64]  # (K,) -1 = none
+    cost: NDArray[np.float64]  # (K,) total; inf where infeasible
+    best: int | None
+    pose: Pose2D
+    stamp: float
+    cost_image_seq: int
+
+
+@dataclass(frozen=True)
+class Plan:
+    id: int
+    waypoints_odom: NDArray[np.float64]  # (T, 2)
+    cost: float  # J at the time it was last (re-)evaluated
+    created: float
+    source: str  # "generator" | "reevaluation"
+    frozen_terms: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))  # per-waypoint cost terms
+
+
+@dataclass(frozen=True)
+class RecoveryRequest:
+    id: int
+    angle_rad: float  # signed; + = counter-clockwise
+    started: float
+
+
+@dataclass(frozen=True)
+class GoalState:
+    reached: bool
+    distance_m: float | None

@@ -1,0 +1,139 @@
+"""The 50 Hz control task: local planner, recovery turn, safety gate, command out.
+
+Every period it picks a mode: `recovery` (turn in place after the generator found nothing
+feasible, until the configured angle is turned or a newer plan arrives), `follow` (track the plan
+with the configured local planner, DWA or pure pursuit), or `hold` (no plan yet, goal reached).
+Whatever the mode, the command goes through the safety gate before it reaches the sink, so a stale
+input, a stale plan, a non-finite value or an obstacle inside the stop distance stops the robot.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Protocol
+
+import numpy as np
+
+from runtime.slots import SlotBoard
+from runtime.state import ElevationState, Plan, RecoveryRequest
+from runtime.task import Task
+from semnav.config.schema import RootConfig
+from semnav.control.dwa import DWAPlanner, LocalCommand
+from semnav.control.path import lookahead_point
+from semnav.control.pure_pursuit import PurePursuitPlanner
+from semnav.control.safety import GateInputs, SafetyGate
+from semnav.geometry import Pose2D, wrap_angle
+from semnav.messages import Odometry, VelocityCommand
+
+GATED_INPUTS = ("odom", "lidar")  # RELIABILITY #1
+
+
+class CommandOut(Protocol):
+    def send(self, cmd: VelocityCommand) -> None: ...
+
+
+def make_local_planner(cfg: RootConfig) -> DWAPlanner | PurePursuitPlanner:
+    if cfg.planner.kind == "dwa":
+        return DWAPlanner(cfg.planner, cfg.robot)
+    return PurePursuitPlanner(cfg.planner, cfg.robot)
+
+
+class ControlTask(Task):
+    name = "planner"
+
+    def __init__(self, cfg: RootConfig, board: SlotBoard, sink: CommandOut | None = None):
+        super().__init__(rate_hz=cfg.rates.tasks.planner_hz, latency_s=cfg.latency.planner_s)
+        self.cfg = cfg
+        self.board = board
+        self.sink = sink
+        self.local = make_local_planner(cfg)
+        self.gate = SafetyGate(cfg.safety, cfg.robot, log=self.log)
+        self.mode = "hold"
+        self.commands = 0
+        self._last_t: float | None = None
+        self._recovery_id = 0
+        self._recovery_done_id = 0
+        self._recovery_yaw0 = 0.0
+        self._recovery_turned = 0.0
+        self._last_yaw: float | None = None
+
+    def step(self, now: float) -> None:
+        dt = 1.0 / self.rate_hz if self._last_t is None else min(max(now - self._last_t, 1e-4), 0.2)
+        self._last_t = now
+        odom_s = self.board["odom"].latest()
+        stale = tuple(self.board.stale(GATED_INPUTS, now))
+        cmd = LocalCommand(0.0, 0.0)
+        hold = ""
+        plan_stale = False
+        obstacle_stop = False
+        if odom_s is None:
+            hold = "no odometry yet"
+        else:
+            odom: Odometry = odom_s.value
+            pose = Pose2D(odom.x_m, odom.y_m, odom.yaw_rad)
+            elev: ElevationState | None = self.board["elevation"].value
+            plan_slot = self.board["plan"].latest()
+            rec_slot = self.board["recovery"].latest()
+            goal_state = self.board["goal_state"].value
+            recovering = (
+                rec_slot is not None
+                and rec_slot.value.id != self._recovery_done_id
+                and (plan_slot is None or rec_slot.stamp > plan_slot.stamp)
+            )
+            if goal_state is not None and goal_state.reached:
+                self.mode, hold = "hold", "goal reached"
+            elif recovering:
+                assert rec_slot is not None
+                self.mode = "recovery"
+                cmd = self._recovery(rec_slot.value, odom)
+            elif plan_slot is not None:
+                self.mode = "follow"
+                plan: Plan = plan_slot.value
+                plan_stale = not self.board["plan"].fresh(now)
+                path = np.vstack([[pose.x_m, pose.y_m], plan.waypoints_odom])
+                target_odom = lookahead_point(path, np.array([pose.x_m, pose.y_m]), self.cfg.planner.lookahead_m)
+                target = pose.to_base(target_odom)
+                cmd = self.local.plan(pose, odom.v_mps, odom.w_radps, target, elev.obstacles if elev else None)
+            else:
+                self.mode, hold = "hold", "no plan yet"
+            if elev is not None and self.mode != "recovery":
+                obstacle_stop = self._obstacle_ahead(pose, elev)
+        v, w, reason = self.gate.filter(
+            GateInputs(cmd.v_mps, cmd.w_radps, stale, plan_stale, obstacle_stop, hold), dt
+        )
+        out = VelocityCommand(v, w, reason)
+        self.commands += 1
+        self.board["command"].write(out)
+        if self.sink is not None:
+            self.sink.send(out)
+
+    def _recovery(self, req: RecoveryRequest, odom: Odometry) -> LocalCommand:
+        if req.id != self._recovery_id:
+            self._recovery_id = req.id
+            self._recovery_turned = 0.0
+            self._last_yaw = odom.yaw_rad
+            self.log.info("recovery turn", angle_deg=round(math.degrees(req.angle_rad), 1))
+        if self._last_yaw is not None:
+            self._recovery_turned += abs(float(wrap_angle(odom.yaw_rad - self._last_yaw)))
+        self._last_yaw = odom.yaw_rad
+        if self._recovery_turned >= abs(req.angle_rad):
+            self._recovery_done_id = req.id
+            return LocalCommand(0.0, 0.0)
+        return LocalCommand(0.0, math.copysign(self.cfg.recovery.yaw_rate_radps, req.angle_rad))
+
+    def _obstacle_ahead(self, pose: Pose2D, elev: ElevationState) -> bool:
+        """An obstacle cell within the stop distance ahead of the footprint's front edge."""
+        half = 0.5 * self.cfg.robot.footprint_m
+        xs = np.linspace(half, half + self.cfg.safety.stop_distance_m, 6)
+        ys = np.linspace(-half * 0.8, half * 0.8, 5)
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        pts = np.stack([gx.ravel(), gy.ravel()], axis=-1)
+        om = elev.obstacles
+        return bool((om.clearance_at(om.pose.to_base(pose.to_odom(pts))) < om.resolution_m * 0.5).any())
+
+    @property
+    def recovery_active(self) -> bool:
+        return self.mode == "recovery"
+
+    def status(self) -> dict[str, Any]:
+        return {"mode": self.mode, "commands": self.commands, "stop_reason": self.gate.active_reason, "stops": dict(self.gate.stops)}

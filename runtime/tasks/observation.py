@@ -1,0 +1,150 @@
+"""Observation processing: clouds, state history and goal, in the current base frame.
+
+Each new LiDAR cloud is moved into the base frame (lidar mount from config), voxelised once to N_p
+points and kept with the odometry pose it was taken at; the last N_l are re-expressed in the
+current base frame at every step (NaVAE's LiDAR input, Sec. III-A.1). The elevation map is built
+from the same clouds, merged, which fills the ring of ground the newest scan cannot see near the
+robot. The state history samples odometry every `model.history_dt_s`. The goal comes from a pose
+in the odometry frame or a GPS goal (local ENU around the current fix, odometry assumed
+ENU-aligned, as robot_localization's navsat_transform produces).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from runtime.slots import SlotBoard
+from runtime.state import ElevationState, GoalState, Observation
+from runtime.task import Task
+from semnav.config.schema import RootConfig
+from semnav.control.obstacles import obstacle_map_from_heights
+from semnav.data.voxel import voxelize
+from semnav.geometry import Pose2D, enu_from_latlon, goal_polar, planar_to_matrix4, transform_points3
+from semnav.messages import GpsFix, GpsGoal, Odometry, PointCloud
+from semnav.selection.elevation import build_elevation_map
+
+BASE_FRAMES = ("base", "base_link", "base_footprint")
+
+
+def odom_pose(o: Odometry) -> Pose2D:
+    return Pose2D(o.x_m, o.y_m, o.yaw_rad)
+
+
+class ObservationTask(Task):
+    name = "observation"
+    heavy = True
+
+    def __init__(self, cfg: RootConfig, board: SlotBoard, seed: int = 0):
+        super().__init__(rate_hz=cfg.rates.tasks.observation_hz, latency_s=cfg.latency.observation_s)
+        self.cfg = cfg
+        self.board = board
+        self.T_base_lidar = np.asarray(cfg.lidar.T_base_lidar, dtype=np.float64)
+        self.rng = np.random.default_rng(seed)
+        self.clouds: deque[tuple[np.ndarray, Pose2D]] = deque(maxlen=cfg.model.n_clouds)
+        self.history: deque[tuple[float, Pose2D, float]] = deque(maxlen=cfg.model.history_states)
+        self._lidar_seq = 0
+        self._next_history_t = -math.inf
+        self.goal_reached = False
+        self.empty_clouds = 0
+
+    # -- on the loop: pull new inputs into the task's own buffers --------------------------------
+    def snapshot(self, now: float) -> Any:
+        odom = self.board["odom"].latest()
+        lidar = self.board["lidar"].latest()
+        if odom is None:
+            return None
+        pose = odom_pose(odom.value)
+        if lidar is not None and lidar.seq != self._lidar_seq:
+            self._lidar_seq = lidar.seq
+            self._add_cloud(lidar.value, pose)
+        if now >= self._next_history_t:
+            self.history.append((now, pose, odom.value.v_mps))
+            self._next_history_t = now + self.cfg.model.history_dt_s - 1e-6
+        return pose, list(self.clouds), list(self.history), self._goal_odom(pose)
+
+    def _add_cloud(self, cloud: PointCloud, pose: Pose2D) -> None:
+        pts = cloud.points
+        if cloud.frame_id not in BASE_FRAMES:
+            pts = transform_points3(pts, self.T_base_lidar)
+        finite = np.isfinite(pts).all(axis=1)
+        pts = pts[finite]
+        if len(pts) == 0:
+            self.empty_clouds += 1
+        vox = voxelize(pts, self.cfg.model.voxel_m, self.cfg.model.n_points, self.rng)
+        self.clouds.append((vox, pose))
+
+    def _goal_odom(self, pose: Pose2D) -> tuple[float, float] | None:
+        goal = self.board["goal"].value
+        gps_goal: GpsGoal | None = self.board["gps_goal"].value
+        fix: GpsFix | None = self.board["gps"].value
+        if gps_goal is not None and fix is not None and (goal is None or self.board["gps_goal"].latest().stamp > self.board["goal"].latest().stamp):  # type: ignore[union-attr]
+            e, n = enu_from_latlon(gps_goal.lat_deg, gps_goal.lon_deg, fix.lat_deg, fix.lon_deg)
+            return pose.x_m + e, pose.y_m + n
+        if goal is None:
+            return None
+        return goal.x_m, goal.y_m
+
+    # -- worker thread: pure computation on the snapshot -----------------------------------------
+    def compute(self, inputs: Any, now: float) -> Any:
+        if inputs is None:
+            return None
+        pose, clouds, history, goal = inputs
+        n_l, n_p = self.cfg.model.n_clouds, self.cfg.model.n_points
+        out = np.zeros((n_l, n_p, 4), np.float32)
+        merged = []
+        for k, (vox, cpose) in enumerate(clouds):
+            T = planar_to_matrix4(cpose.relative_to(pose))
+            moved = transform_points3(vox, T)
+            out[n_l - len(clouds) + k] = moved
+            merged.append(moved)
+        # Before N_l clouds exist, repeat the oldest so the network sees real points, not zeros.
+        for k in range(n_l - len(clouds)):
+            out[k] = out[n_l - len(clouds)] if clouds else 0.0
+        states = self._states(pose, history)
+        polar = goal_polar(pose, goal) if goal is not None else None
+        obs = Observation(pose, now, out, states, goal, polar, len(clouds))
+        elev = None
+        if merged:
+            pts = np.concatenate(merged)
+            emap = build_elevation_map(pts, self.cfg.elevation, self.cfg.robot.height_m)
+            x0, y0 = emap.origin_m
+            omap = obstacle_map_from_heights(emap.height_m, x0, y0, emap.resolution_m, pose)
+            elev = ElevationState(emap, omap, pose, now)
+        return obs, elev
+
+    def _states(self, pose: Pose2D, history: list[tuple[float, Pose2D, float]]) -> np.ndarray:
+        s = self.cfg.model.history_states
+        states = np.zeros((s, 4), np.float32)
+        rows = []
+        for _, p, v in history:
+            xy = pose.to_base([p.x_m, p.y_m])
+            yaw = p.yaw_rad - pose.yaw_rad
+            rows.append([xy[0], xy[1], v * math.cos(yaw), v * math.sin(yaw)])
+        if rows:
+            arr = np.asarray(rows, np.float32)
+            states[s - len(arr) :] = arr
+            states[: s - len(arr)] = arr[0]  # pad with the oldest known state
+        return states
+
+    # -- on the loop: publish ------------------------------------------------------------------
+    def publish(self, outputs: Any, now: float) -> None:
+        if outputs is None:
+            return
+        obs, elev = outputs
+        self.board["observation"].write(obs)
+        if elev is not None:
+            self.board["elevation"].write(elev)
+        if obs.goal_polar is not None:
+            dist = obs.goal_polar[0]
+            reached = dist <= self.cfg.goal.tolerance_m
+            if reached and not self.goal_reached:
+                self.log.info("goal reached", distance_m=round(dist, 2))
+            self.goal_reached = reached
+            self.board["goal_state"].write(GoalState(reached, dist))
+
+    def status(self) -> dict[str, Any]:
+        return {"clouds": len(self.clouds), "empty_clouds": self.empty_clouds, "goal_reached": self.goal_reached}

@@ -1,0 +1,58 @@
+"""Segmentation, at f_clip (2.5 Hz): the latest camera image -> the cost image slot.
+
+The backend is CLIPSeg (the paper) or, in simulation only and only when configured, the oracle
+segmenter. The cost image is stamped with the odometry pose at capture, so the scorers can project
+candidates expressed in a later base frame into the image that was actually seen.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from runtime.slots import SlotBoard
+from runtime.state import CostImage
+from runtime.task import Task
+from semnav.config.schema import RootConfig
+from semnav.geometry import Pose2D
+from semnav.perception.segmenter import Segmenter
+
+
+class SegmentationTask(Task):
+    name = "segmentation"
+    heavy = True
+
+    def __init__(self, cfg: RootConfig, board: SlotBoard, segmenter: Segmenter):
+        super().__init__(rate_hz=cfg.rates.tasks.segmentation_hz, latency_s=cfg.latency.segmentation_s)
+        self.board = board
+        self.segmenter = segmenter
+        self._image_seq = 0
+        self.frames = 0
+        self.backend = segmenter.backend_name
+        self.log.info("segmenter", backend=self.backend)
+
+    def snapshot(self, now: float) -> Any:
+        cam = self.board["camera"].latest()
+        odom = self.board["odom"].value
+        if cam is None or odom is None or cam.seq == self._image_seq:
+            return None  # nothing new to segment
+        self._image_seq = cam.seq
+        gt = self.board["gt_classes"].value
+        gt_arr = gt.classes if gt is not None else None
+        return cam.value.rgb, gt_arr, Pose2D(odom.x_m, odom.y_m, odom.yaw_rad), cam.seq
+
+    def compute(self, inputs: Any, now: float) -> Any:
+        if inputs is None:
+            return None
+        rgb, gt, pose, seq = inputs
+        res = self.segmenter.segment(rgb, gt)
+        return CostImage(res.cost_image, pose, now, res.backend_name, seq)
+
+    def publish(self, outputs: Any, now: float) -> None:
+        if outputs is None:
+            return
+        self.frames += 1
+        # Stamp at publish time (the modelled/measured latency after capture).
+        self.board["cost_image"].write(outputs)
+
+    def status(self) -> dict[str, Any]:
+        return {"backend": self.backend, "frames": self.frames}
