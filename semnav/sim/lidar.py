@@ -1,0 +1,339 @@
+"""OS1-64-like spinning LiDAR, ray-cast against the 2.5-D world, vectorised with numpy.
+
+The trick that makes a 64 x 1024 scan cheap: all beams of one column share one vertical plane, so
+the world is sampled once per column along a 2-D ray (``S`` range samples), and a beam of slope
+``m = tan(elevation)`` first hits the solid surface at the first sample where the running maximum
+of ``(surface - z_sensor) / r`` reaches ``m`` -- a `searchsorted` on a monotone array. Canopies
+(the floating layer) are tested only at the samples that have one. People are discs added to the
+column profiles. Cost: O(columns x samples) gathers + O(rays log samples).
+
+Approximations, documented: the mount may be tilted (any rigid ``T_base_lidar``), but each column's
+beams are cast in the vertical plane of the column's base-frame azimuth, each with its own slope
+(exact for a level mount, sub-degree azimuth error for small tilts); a scan is instantaneous (no
+motion distortion); range resolution is the march step (0.1 m, 0.2 m past 20 m), refined by linear
+interpolation of the crossing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from semnav.config.schema import LidarConfig, SimConfig
+from semnav.sim.classes import ClassTable, SimClass
+from semnav.sim.world import PERSON_HEIGHT_M, PERSON_RADIUS_M, World
+
+F32 = NDArray[np.float32]
+
+
+@dataclass(frozen=True)
+class LidarScan:
+    """One scan. Points are in the robot base frame (x forward, y left, z up from the ground)."""
+
+    points: F32  # (N, 4) x, y, z [m], intensity [0, 1]
+    classes: NDArray[np.uint8]  # (N,) ground-truth class of each return
+    ring: NDArray[np.uint16]  # (N,) beam index, 0 = top beam
+    column: NDArray[np.uint16]  # (N,) column index, 0 = azimuth 0 (forward), counter-clockwise
+    range_m: F32  # (N,) sensor-to-point distance [m]
+
+    def __len__(self) -> int:
+        return int(self.points.shape[0])
+
+
+def range_samples(min_range_m: float, max_range_m: float, step_m: float) -> NDArray[np.float64]:
+    """Horizontal range samples [m]: `step_m` up to 20 m, twice that beyond."""
+    near = np.arange(min_range_m, min(max_range_m, 20.0), step_m)
+    far = np.arange(
+        max(20.0, near[-1] + step_m if near.size else min_range_m), max_range_m + 1e-9, 2 * step_m
+    )
+    return np.concatenate([near, far])
+
+
+class LidarSim:
+    """Ray-casts scans of a `World` from a robot pose; one instance per sensor configuration."""
+
+    def __init__(self, lidar: LidarConfig, sim: SimConfig, max_range_m: float | None = None) -> None:
+        self.cfg = lidar
+        self.table = ClassTable(sim)
+        T = np.asarray(lidar.T_base_lidar, dtype=np.float64)
+        self.origin_base = T[:3, 3].copy()  # (3,) sensor position in the base frame [m]
+        half = np.deg2rad(lidar.vertical_fov_deg) / 2
+        elev = np.linspace(half, -half, lidar.beams)  # (B,) ring 0 at the top, like Ouster
+        az = 2 * np.pi * np.arange(lidar.columns) / lidar.columns  # (C,)
+        d_l = np.stack(
+            [
+                np.cos(elev)[None, :] * np.cos(az)[:, None],
+                np.cos(elev)[None, :] * np.sin(az)[:, None],
+                np.broadcast_to(np.sin(elev)[None, :], (az.size, elev.size)),
+            ],
+            axis=-1,
+        )  # (C, B, 3) in the LiDAR frame
+        d_b = d_l @ T[:3, :3].T  # (C, B, 3) in the base frame
+        horiz = np.hypot(d_b[..., 0], d_b[..., 1])
+        # (C,) column azimuth in the base frame [rad]: mean horizontal direction of its beams.
+        self.col_az = np.arctan2(d_b[..., 1].sum(axis=1), d_b[..., 0].sum(axis=1))
+        self.slope = d_b[..., 2] / np.maximum(horiz, 1e-9)  # (C, B) tan(elevation) in the base frame
+        self.max_range_m = float(
+            lidar.max_range_m if max_range_m is None else min(max_range_m, lidar.max_range_m)
+        )
+        self.r = range_samples(max(lidar.min_range_m, 0.05), self.max_range_m, sim.lidar_step_m)  # (S,)
+        self._cos_az = np.cos(self.col_az)
+        self._sin_az = np.sin(self.col_az)
+
+    @property
+    def n_rays(self) -> int:
+        return int(self.slope.size)
+
+    def scan(
+        self,
+        world: World,
+        pose_xy_yaw: tuple[float, float, float],
+        t_s: float = 0.0,
+        rng: np.random.Generator | None = None,
+    ) -> LidarScan:
+        """Cast every ray from the robot at world pose (x [m], y [m], yaw [rad]) at time `t_s`."""
+        x, y, yaw = (float(v) for v in pose_xy_yaw)
+        c, s = np.cos(yaw), np.sin(yaw)
+        ox = x + c * self.origin_base[0] - s * self.origin_base[1]
+        oy = y + s * self.origin_base[0] + c * self.origin_base[1]
+        ground0 = float(world.ground_at(np.array([x, y])))
+        z0 = ground0 + self.origin_base[2]  # sensor height in the world [m]
+        cw = c * self._cos_az - s * self._sin_az  # (C,) column directions in the world
+        sw = s * self._cos_az + c * self._sin_az
+        r = self.r  # (S,)
+        px = ox + cw[:, None] * r[None, :]  # (C, S)
+        py = oy + sw[:, None] * r[None, :]
+        res = world.resolution_m
+        h, w = world.shape
+        ii = np.clip((py * (1.0 / res)).astype(np.int32), 0, h - 1)
+        jj = np.clip((px * (1.0 / res)).astype(np.int32), 0, w - 1)
+        flat = ii * w + jj  # (C, S)
+        surf = world.surface_m.ravel()[flat]  # (C, S)
+        person = self._add_people(world, t_s, ox, oy, cw, sw, surf, flat)
+        t = (surf - z0) / r[None, :]  # (C, S) slope of each sample seen from the sensor
+        cm = np.maximum.accumulate(t, axis=1)
+        idx = _first_reach(cm, self.slope)  # (C, B), S = no solid hit
+        n_s = r.size
+        hit = idx < n_s
+        # Refine the range: linear crossing of t(r) = slope between samples idx-1 and idx.
+        prev = np.maximum(idx - 1, 0)
+        rows = np.arange(idx.shape[0])[:, None]
+        safe = np.minimum(idx, n_s - 1)
+        t1 = t[rows, safe]
+        t0 = np.where(idx > 0, cm[rows, prev], -np.inf)
+        frac = np.clip((self.slope - t0) / np.maximum(t1 - t0, 1e-9), 0.0, 1.0)
+        frac = np.where(np.isfinite(frac), frac, 1.0)
+        r_hit = np.where(idx > 0, r[prev] + frac * (r[safe] - r[prev]), r[safe])
+        vertical = (surf[rows, safe] - surf[rows, prev]) > 0.05  # hit a vertical face
+        cls = world.cls.ravel()[flat[rows, safe]]
+        cls = np.where(person[rows, safe], np.uint8(SimClass.PERSON), cls)
+        r_hit, hit, cls, vertical = self._canopy(world, ox, oy, yaw, z0, r_hit, hit, cls, vertical)
+        return self._points(r_hit, hit, cls, vertical, z0 - ground0, rng)
+
+    # ----------------------------------------------------------------------------------------------
+    def _add_people(
+        self,
+        world: World,
+        t_s: float,
+        ox: float,
+        oy: float,
+        cw: NDArray[np.float64],
+        sw: NDArray[np.float64],
+        surf: NDArray[np.float32],
+        flat: NDArray[np.int32],
+    ) -> NDArray[np.bool_]:
+        """Raise the column profiles inside every person's disc; returns the (C, S) person mask."""
+        mask = np.zeros(surf.shape, dtype=bool)
+        if len(world.people) == 0:
+            return mask
+        pos, _ = world.people_at(t_s)
+        r = self.r
+        for px, py in pos:
+            dx, dy = float(px) - ox, float(py) - oy
+            if dx * dx + dy * dy > (self.max_range_m + PERSON_RADIUS_M) ** 2:
+                continue
+            along = cw * dx + sw * dy  # (C,)
+            perp2 = (cw * dy - sw * dx) ** 2
+            cols = np.flatnonzero((perp2 < PERSON_RADIUS_M**2) & (along > 0))
+            if cols.size == 0:
+                continue
+            half = np.sqrt(PERSON_RADIUS_M**2 - perp2[cols])
+            inside = (r[None, :] >= (along[cols] - half)[:, None]) & (
+                r[None, :] <= (along[cols] + half)[:, None]
+            )
+            g = world.ground_m.ravel()[flat[cols]]
+            sub = surf[cols]
+            surf[cols] = np.where(inside, np.maximum(sub, g + PERSON_HEIGHT_M), sub)
+            mask[cols] |= inside
+        return mask
+
+    def _canopy(
+        self,
+        world: World,
+        ox: float,
+        oy: float,
+        yaw: float,
+        z0: float,
+        r_hit: NDArray[np.float64],
+        hit: NDArray[np.bool_],
+        cls: NDArray[np.uint8],
+        vertical: NDArray[np.bool_],
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.uint8], NDArray[np.bool_]]:
+        """Nearest canopy hit of each ray, where it comes before the solid hit.
+
+        Canopies are the trees' spheroids, intersected exactly: for every (tree, column) pair whose
+        vertical plane cuts the canopy, all beams solve one quadratic in the horizontal range r:
+        ((r - a_long)^2 + d_perp^2) / R^2 + (z0 + m r - z_c)^2 / h^2 = 1.
+        """
+        pairs = canopy_pairs(world.trees, ox, oy, yaw, self.col_az, self.max_range_m)
+        if pairs is None:
+            return r_hit, hit, cls, vertical
+        col, along, perp2, rad, zc, hh = pairs  # (P,) each, sorted by column
+        m = self.slope[col]  # (P, B)
+        r1 = spheroid_entry(along, perp2, rad, zc, hh, z0, m)  # (P, B), inf = miss
+        starts = np.flatnonzero(np.r_[True, col[1:] != col[:-1]])
+        r_min = np.minimum.reduceat(r1, starts, axis=0)  # (G, B)
+        cols = col[starts]
+        take = (r_min < np.where(hit[cols], r_hit[cols], np.inf)) & (r_min >= self.r[0])
+        if not take.any():
+            return r_hit, hit, cls, vertical
+        gi, bi = np.nonzero(take)
+        ci = cols[gi]
+        r_hit, hit, cls, vertical = r_hit.copy(), hit.copy(), cls.copy(), vertical.copy()
+        r_hit[ci, bi] = r_min[gi, bi]
+        hit[ci, bi] = True
+        cls[ci, bi] = SimClass.CANOPY
+        vertical[ci, bi] = False
+        return r_hit, hit, cls, vertical
+
+    def _points(
+        self,
+        r_h: NDArray[np.float64],
+        hit: NDArray[np.bool_],
+        cls: NDArray[np.uint8],
+        vertical: NDArray[np.bool_],
+        z_sensor_base: float,
+        rng: np.random.Generator | None,
+    ) -> LidarScan:
+        cfg = self.cfg
+        m = self.slope
+        sec = np.sqrt(1.0 + m * m)
+        rng3 = r_h * sec  # (C, B) 3-D range
+        keep = hit & (rng3 >= cfg.min_range_m) & (rng3 <= self.max_range_m)
+        if rng is not None:
+            if cfg.dropout > 0:
+                keep &= rng.random(keep.shape) >= cfg.dropout
+            if cfg.range_noise_m > 0:
+                rng3 = rng3 + rng.normal(0.0, cfg.range_noise_m, rng3.shape)
+                r_h = rng3 / sec
+        col, beam = np.nonzero(keep)
+        rh = r_h[col, beam]
+        x = self.origin_base[0] + rh * np.cos(self.col_az[col])
+        y = self.origin_base[1] + rh * np.sin(self.col_az[col])
+        z = z_sensor_base + rh * m[col, beam]
+        c = cls[col, beam]
+        # Intensity: reflectivity x incidence x a gentle range fall-off.
+        mm = m[col, beam]
+        cos_inc = np.where(vertical[col, beam], 1.0 / sec[col, beam], np.abs(mm) / sec[col, beam])
+        inten = self.table.reflectivity[c] * (0.35 + 0.65 * cos_inc) * (1.0 - 0.4 * rh / self.max_range_m)
+        if rng is not None:
+            inten = inten + rng.normal(0.0, 0.02, inten.shape)
+        pts = np.stack([x, y, z, np.clip(inten, 0.0, 1.0)], axis=1).astype(np.float32)
+        return LidarScan(
+            points=pts,
+            classes=c.astype(np.uint8),
+            ring=beam.astype(np.uint16),
+            column=col.astype(np.uint16),
+            range_m=rng3[col, beam].astype(np.float32),
+        )
+
+
+def _first_reach(cm: NDArray[np.floating], slope: NDArray[np.float64]) -> NDArray[np.intp]:
+    """(C, B) first sample index where the monotone row cm[c] reaches slope[c, b] (S if never).
+
+    Rows are made one monotone array by adding a per-row offset larger than any value spread, so a
+    single `searchsorted` answers every ray.
+    """
+    n_c, n_s = cm.shape
+    lo = float(min(cm.min(), slope.min()))
+    hi = float(max(cm.max(), slope.max()))
+    span = hi - lo + 1.0
+    off = np.arange(n_c, dtype=np.float64)[:, None] * span - lo
+    keys = (cm + off).ravel()  # (C*S,) non-decreasing
+    q = (slope + off).ravel()  # (C*B,)
+    pos = np.searchsorted(keys, q, side="left").reshape(slope.shape)
+    return np.minimum(pos - np.arange(n_c)[:, None] * n_s, n_s)
+
+
+def canopy_pairs(
+    trees: F32,
+    ox: float,
+    oy: float,
+    yaw: float,
+    col_az: NDArray[np.float64],
+    max_range_m: float,
+) -> tuple[NDArray[np.intp], ...] | None:
+    """(column, along, perp^2, R, z_c, h) for every column plane that cuts a canopy, by column.
+
+    `col_az` (C,) are the column azimuths in the sensor's yaw frame, uniformly spaced from
+    `col_az[0]` (one column of margin covers a tilted mount's small deviations).
+    """
+    if trees.shape[0] == 0:
+        return None
+    dx = trees[:, 0].astype(np.float64) - ox
+    dy = trees[:, 1].astype(np.float64) - oy
+    rad = trees[:, 3].astype(np.float64)
+    d = np.hypot(dx, dy)
+    near = d - rad < max_range_m
+    if not near.any():
+        return None
+    dx, dy, rad, d = dx[near], dy[near], rad[near], d[near]
+    zc = trees[near, 4].astype(np.float64)
+    hh = trees[near, 5].astype(np.float64)
+    n_c = col_az.size
+    step = 2 * np.pi / n_c
+    rel = np.arctan2(dy, dx) - yaw - col_az[0]
+    half = np.where(d > rad, np.arcsin(np.clip(rad / np.maximum(d, 1e-9), 0, 1)), np.pi)
+    k0 = np.floor((rel - half) / step).astype(np.int64) - 1
+    k1 = np.ceil((rel + half) / step).astype(np.int64) + 1
+    k1 = np.minimum(k1, k0 + n_c - 1)
+    counts = k1 - k0 + 1
+    tree_of = np.repeat(np.arange(d.size), counts)
+    offs = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    col = (k0[tree_of] + offs) % n_c
+    az = col_az[col] + yaw
+    cw, sw = np.cos(az), np.sin(az)
+    along = cw * dx[tree_of] + sw * dy[tree_of]
+    perp2 = (cw * dy[tree_of] - sw * dx[tree_of]) ** 2
+    r2 = rad[tree_of] ** 2
+    ok = (perp2 < r2) & (along > -rad[tree_of])
+    if not ok.any():
+        return None
+    order = np.argsort(col[ok], kind="stable")
+    sel = np.flatnonzero(ok)[order]
+    t = tree_of[sel]
+    return col[sel], along[sel], perp2[sel], rad[t], zc[t], hh[t]
+
+
+def spheroid_entry(
+    along: NDArray[np.float64],
+    perp2: NDArray[np.float64],
+    rad: NDArray[np.float64],
+    zc: NDArray[np.float64],
+    hh: NDArray[np.float64],
+    z0: float,
+    m: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """(P, B) horizontal range where rays of slope m (P, B) enter each pair's spheroid; inf = miss."""
+    ia = 1.0 / rad[:, None] ** 2
+    ih = 1.0 / hh[:, None] ** 2
+    dz = z0 - zc[:, None]
+    A = ia + m * m * ih
+    B = -2.0 * along[:, None] * ia + 2.0 * m * dz * ih
+    C = (along[:, None] ** 2 + perp2[:, None]) * ia + dz * dz * ih - 1.0
+    disc = B * B - 4.0 * A * C
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    r1 = (-B - sq) / (2.0 * A)
+    return np.where((disc >= 0) & (r1 > 0), r1, np.inf)
