@@ -1,0 +1,152 @@
+"""Forward-facing elevation map from a LiDAR cloud (Sec. III-B.1): maximum height per cell.
+
+Grid layout: ``height_m[i, j]`` covers ``x`` in ``[x_min + i res, x_min + (i + 1) res)`` and ``y`` in
+``[y_min + j res, y_min + (j + 1) res)`` of the robot's base frame (x forward, y left, z up, origin
+on the ground under the robot). Rows run forward, columns run left. NaN means unknown: no return
+fell in the cell. Points above ``canopy_factor x robot height`` (tree canopies the robot passes
+under) are dropped before the max, so they never become obstacles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:
+    from semnav.config.schema import ElevationConfig
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ElevationMap:
+    """Max-height grid in the base frame, with the bookkeeping of how it was built."""
+
+    height_m: NDArray[np.float32]  # (n_x, n_y) max z per cell [m]; NaN = unknown
+    origin_m: tuple[float, float]  # (x_min, y_min): base-frame corner of cell (0, 0) [m]
+    resolution_m: float  # cell side [m]
+    n_points: int  # points handed in
+    n_used: int  # points that landed in a cell and count
+    n_nonfinite: int  # dropped: a NaN or Inf coordinate
+    n_canopy: int  # dropped: above the canopy cut
+    n_outside: int  # dropped: outside the map's extent
+    canopy_cut_m: float  # height above which points were dropped [m]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.height_m.shape  # type: ignore[return-value]
+
+    @property
+    def known(self) -> NDArray[np.bool_]:
+        """(n_x, n_y) cells that hold at least one return."""
+        return ~np.isnan(self.height_m)
+
+    @property
+    def known_fraction(self) -> float:
+        return float(self.known.mean())
+
+    @property
+    def extent_m(self) -> tuple[float, float, float, float]:
+        """(x_min, x_max, y_min, y_max) [m]."""
+        x0, y0 = self.origin_m
+        n_x, n_y = self.shape
+        return x0, x0 + n_x * self.resolution_m, y0, y0 + n_y * self.resolution_m
+
+    def cells(self, xy: ArrayLike) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
+        """(N, 2) base-frame points -> (i, j, inside), each (N,). i, j are 0 where not inside."""
+        p = np.asarray(xy, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != 2:
+            raise ValueError(f"xy: expected shape (N, 2), got {p.shape}")
+        x0, y0 = self.origin_m
+        fi = np.floor((p[:, 0] - x0) / self.resolution_m)
+        fj = np.floor((p[:, 1] - y0) / self.resolution_m)
+        n_x, n_y = self.shape
+        inside = (fi >= 0) & (fi < n_x) & (fj >= 0) & (fj < n_y)  # NaN compares False
+        i = np.where(inside, fi, 0).astype(np.intp)
+        j = np.where(inside, fj, 0).astype(np.intp)
+        return i, j, inside
+
+    def height_at(self, xy: ArrayLike) -> FloatArray:
+        """(N, 2) points -> (N,) cell height [m]; NaN where unknown or off the map."""
+        i, j, inside = self.cells(xy)
+        z = self.height_m[i, j].astype(np.float64)
+        z[~inside] = np.nan
+        return z
+
+    def ground_height(self, xy: ArrayLike, ground_z_m: float = 0.0) -> FloatArray:
+        """(N, 2) -> (N,) height to place a waypoint at: the map's height where known, else the
+        ground plane ``ground_z_m`` (z = 0 in the base frame) (Sec. III-B.3)."""
+        z = self.height_at(xy)
+        return np.where(np.isnan(z), ground_z_m, z)
+
+
+def grid_shape(cfg: ElevationConfig) -> tuple[int, int]:
+    """(n_x, n_y) cells for a config; a partial cell at the edge counts as a cell."""
+    n_x = int(np.ceil(cfg.length_m / cfg.resolution_m - 1e-9))
+    n_y = int(np.ceil(cfg.width_m / cfg.resolution_m - 1e-9))
+    return n_x, n_y
+
+
+def to_base_frame(points: ArrayLike, T_base_sensor: ArrayLike) -> NDArray[np.float32]:
+    """(N, D >= 3) sensor-frame points -> (N, D) with xyz in the base frame; other columns kept."""
+    p = np.asarray(points)
+    if p.ndim != 2 or p.shape[1] < 3:
+        raise ValueError(f"points: expected shape (N, >=3), got {p.shape}")
+    T = np.asarray(T_base_sensor, dtype=np.float64)
+    if T.shape != (4, 4):
+        raise ValueError(f"T_base_sensor: expected shape (4, 4), got {T.shape}")
+    out = p.astype(np.float32, copy=True)
+    out[:, :3] = (p[:, :3].astype(np.float64) @ T[:3, :3].T + T[:3, 3]).astype(np.float32)
+    return out
+
+
+def build_elevation_map(points_base: ArrayLike, cfg: ElevationConfig, robot_height_m: float) -> ElevationMap:
+    """Elevation map of Sec. III-B.1: the maximum z per cell of a forward-facing grid.
+
+    Args:
+        points_base: (N, D >= 3) cloud in the base frame; columns 0..2 are x y z [m], the rest
+            (intensity, ...) are ignored. N may be 0.
+        cfg: extent, resolution and canopy factor.
+        robot_height_m: the canopy cut is ``cfg.canopy_factor * robot_height_m`` above the ground.
+    Returns:
+        `ElevationMap`; NaN/Inf points are dropped and counted, as are canopy and off-map points.
+        An empty cloud gives an all-unknown map.
+    """
+    p = np.asarray(points_base)
+    if p.ndim != 2 or p.shape[1] < 3:
+        raise ValueError(f"points_base: expected shape (N, >=3) with columns x y z, got {p.shape}")
+    if not np.issubdtype(p.dtype, np.number):
+        raise ValueError(f"points_base: expected a numeric array, got dtype {p.dtype}")
+    n_x, n_y = grid_shape(cfg)
+    res = cfg.resolution_m
+    x0, y0 = cfg.x_min_m, -cfg.width_m / 2.0
+    canopy_cut = cfg.canopy_factor * robot_height_m
+
+    xyz = p[:, :3].astype(np.float32, copy=False)  # (N, 3)
+    finite = np.isfinite(xyz).all(axis=1)  # (N,)
+    with np.errstate(invalid="ignore"):
+        fi = np.floor((xyz[:, 0] - np.float32(x0)) * np.float32(1.0 / res))
+        fj = np.floor((xyz[:, 1] - np.float32(y0)) * np.float32(1.0 / res))
+        inside = finite & (fi >= 0) & (fi < n_x) & (fj >= 0) & (fj < n_y)
+        below_canopy = xyz[:, 2] <= canopy_cut
+    use = inside & below_canopy
+    flat = fi[use].astype(np.intp) * n_y + fj[use].astype(np.intp)
+
+    height = np.full(n_x * n_y, -np.inf, dtype=np.float32)
+    np.maximum.at(height, flat, xyz[use, 2])
+    height[np.isneginf(height)] = np.nan
+
+    return ElevationMap(
+        height_m=height.reshape(n_x, n_y),
+        origin_m=(float(x0), float(y0)),
+        resolution_m=float(res),
+        n_points=int(p.shape[0]),
+        n_used=int(use.sum()),
+        n_nonfinite=int((~finite).sum()),
+        n_canopy=int((inside & ~below_canopy).sum()),
+        n_outside=int((finite & ~inside).sum()),
+        canopy_cut_m=float(canopy_cut),
+    )

@@ -1,0 +1,75 @@
+"""Elevation map: max per cell, unknown cells, canopy cut, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from semnav.config.schema import ElevationConfig
+from semnav.selection.elevation import build_elevation_map, grid_shape, to_base_frame
+
+from .scenes import box_cloud, ground_cloud
+
+CFG = ElevationConfig()
+ROBOT_H = 0.8
+
+
+def test_grid_layout_and_max_per_cell() -> None:
+    pts = np.array([[0.05, 0.05, 0.1], [0.07, 0.02, 0.4], [0.05, 0.05, -0.2], [10.0, -3.0, 0.3]], np.float32)
+    em = build_elevation_map(pts, CFG, ROBOT_H)
+    assert em.shape == grid_shape(CFG) == (180, 180)
+    assert em.extent_m == pytest.approx((-1.0, 17.0, -9.0, 9.0))
+    np.testing.assert_allclose(em.height_at([[0.06, 0.01], [10.05, -2.95]]), [0.4, 0.3], rtol=1e-6)
+    # Three of the four points share cell (10, 90); the max wins.
+    assert em.height_m[10, 90] == pytest.approx(0.4)
+    assert em.n_used == 4 and np.isnan(em.height_at([[5.0, 5.0]]))[0]
+
+
+def test_unknown_is_nan_not_zero_and_ground_fallback() -> None:
+    em = build_elevation_map(box_cloud((2.0, 3.0), (-0.5, 0.5), 0.25), CFG, ROBOT_H)
+    assert 0 < em.known_fraction < 0.01
+    z = em.height_at([[2.5, 0.0], [8.0, 0.0], [40.0, 0.0]])
+    assert z[0] == pytest.approx(0.25) and np.isnan(z[1]) and np.isnan(z[2])
+    np.testing.assert_allclose(em.ground_height([[2.5, 0.0], [8.0, 0.0]]), [0.25, 0.0], rtol=1e-6)
+
+
+def test_canopy_does_not_count() -> None:
+    ground = ground_cloud(x_range=(0.0, 6.0), y_range=(-1.0, 1.0))
+    canopy = box_cloud((2.0, 4.0), (-1.0, 1.0), 1.5 * ROBOT_H + 0.5)
+    em = build_elevation_map(np.concatenate([ground, canopy]), CFG, ROBOT_H)
+    assert em.canopy_cut_m == pytest.approx(1.2)
+    assert em.n_canopy == len(canopy)
+    assert np.nanmax(em.height_m) == pytest.approx(0.0)
+
+
+def test_nan_inf_dropped_and_counted_outside_counted() -> None:
+    pts = ground_cloud(x_range=(0.0, 1.0), y_range=(0.0, 1.0))
+    bad = pts[:7].copy()
+    bad[:3, 0] = np.nan
+    bad[3:5, 2] = np.inf
+    bad[5:, 1] = -np.inf
+    far = np.array([[50.0, 0.0, 0.0, 0.0], [-5.0, 0.0, 0.0, 0.0]], np.float32)
+    em = build_elevation_map(np.concatenate([pts, bad, far]), CFG, ROBOT_H)
+    assert em.n_nonfinite == 7 and em.n_outside == 2 and em.n_used == len(pts)
+    assert em.n_points == em.n_used + em.n_nonfinite + em.n_outside + em.n_canopy
+    assert np.isfinite(em.height_m[em.known]).all()
+
+
+def test_empty_cloud_all_unknown() -> None:
+    em = build_elevation_map(np.zeros((0, 4), np.float32), CFG, ROBOT_H)
+    assert em.known_fraction == 0.0 and em.n_points == 0
+
+
+@pytest.mark.parametrize("shape", [(10,), (10, 2), (3, 4, 5)])
+def test_misshaped_cloud_names_expected_and_actual(shape: tuple[int, ...]) -> None:
+    with pytest.raises(ValueError, match=rf"expected shape \(N, >=3\).*got \({shape[0]},"):
+        build_elevation_map(np.zeros(shape, np.float32), CFG, ROBOT_H)
+
+
+def test_to_base_frame_keeps_extra_columns() -> None:
+    T = np.eye(4)
+    T[:3, 3] = [0.1, 0.0, 0.85]
+    out = to_base_frame(np.array([[1.0, 2.0, -0.85, 7.0]]), T)
+    np.testing.assert_allclose(out, [[1.1, 2.0, 0.0, 7.0]], atol=1e-6)
+    with pytest.raises(ValueError, match=r"T_base_sensor: expected shape \(4, 4\), got \(3, 3\)"):
+        to_base_frame(np.zeros((1, 3)), np.eye(3))
