@@ -15,6 +15,9 @@ COMMAND_MODULES: list[str] = [
     "config_cmd",
     "dry_run",
     "bench",
+    "recording",
+    "train",
+    "evaluate",
 ]
 
 

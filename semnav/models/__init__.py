@@ -1,0 +1,1 @@
+"""NaVAE and its PointNet (Sec. III-A): networks, losses, heatmap, checkpoints, inference."""

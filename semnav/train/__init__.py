@@ -1,0 +1,1 @@
+"""Training loops for PointNet and NaVAE (`semnav train`)."""
