@@ -122,7 +122,7 @@ class LidarSim:
         rows = np.arange(idx.shape[0])[:, None]
         safe = np.minimum(idx, n_s - 1)
         t1 = t[rows, safe]
-        t0 = np.where(idx > 0, cm[rows, prev], -np.inf)
+        t0 = np.where(idx > 0, cm[rows, prev], t1 - 1.0)
         frac = np.clip((self.slope - t0) / np.maximum(t1 - t0, 1e-9), 0.0, 1.0)
         frac = np.where(np.isfinite(frac), frac, 1.0)
         r_hit = np.where(idx > 0, r[prev] + frac * (r[safe] - r[prev]), r[safe])

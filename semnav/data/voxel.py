@@ -1,0 +1,69 @@
+"""Voxel-grid downsampling of a point cloud to exactly N_p points (Sec. III-A: 3 x 2,560 points).
+
+Used by the data generator and by the runtime's observation processing, so the network sees the
+same kind of cloud in training and on the robot.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+def voxel_indices(
+    points: NDArray[np.floating],
+    voxel_m: float,
+    n_points: int,
+    rng: np.random.Generator,
+    max_range_m: float | None = None,
+) -> tuple[NDArray[np.int64], int]:
+    """Indices of exactly `n_points` rows of `points` (N, >=3): one random point per occupied voxel.
+
+    Non-finite rows and rows farther than `max_range_m` (horizontal distance) are dropped first.
+    With more occupied voxels than `n_points`, a random subset of voxels is kept; with fewer, voxel
+    representatives are repeated at random to pad (a PointNet max-pool is blind to duplicates).
+
+    Returns:
+        (indices (n_points,), n_voxels). indices are all -1 when no valid point is left.
+    """
+    if points.ndim != 2 or points.shape[1] < 3:
+        raise ValueError(f"points: expected shape (N, >=3), got {points.shape}")
+    if voxel_m <= 0 or n_points <= 0:
+        raise ValueError(f"voxel_m and n_points must be positive (got {voxel_m}, {n_points})")
+    xyz = points[:, :3]
+    ok = np.isfinite(points).all(axis=1)
+    if max_range_m is not None:
+        ok &= xyz[:, 0] ** 2 + xyz[:, 1] ** 2 <= max_range_m**2
+    valid = np.flatnonzero(ok)
+    if valid.size == 0:
+        return np.full(n_points, -1, dtype=np.int64), 0
+    perm = valid[rng.permutation(valid.size)]  # random representative per voxel
+    q = np.floor(xyz[perm] / voxel_m).astype(np.int64)
+    q -= q.min(axis=0)
+    dims = q.max(axis=0) + 1
+    keys = (q[:, 0] * dims[1] + q[:, 1]) * dims[2] + q[:, 2]
+    _, first = np.unique(keys, return_index=True)
+    reps = perm[first]  # (V,) one point index per voxel
+    n_vox = int(reps.size)
+    if n_vox >= n_points:
+        chosen = reps[rng.choice(n_vox, size=n_points, replace=False)]
+    else:
+        chosen = np.concatenate([reps, reps[rng.integers(0, n_vox, size=n_points - n_vox)]])
+    return chosen.astype(np.int64), n_vox
+
+
+def voxelise(
+    points: NDArray[np.floating],
+    voxel_m: float,
+    n_points: int,
+    rng: np.random.Generator,
+    max_range_m: float | None = None,
+) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+    """(n_points, C) float32 voxelised cloud and the source row of each point (-1: empty cloud).
+
+    An empty or all-invalid cloud gives zeros (and indices -1), never an exception.
+    """
+    idx, _ = voxel_indices(points, voxel_m, n_points, rng, max_range_m)
+    if idx[0] < 0:
+        return np.zeros((n_points, points.shape[1]), dtype=np.float32), idx
+    return points[idx].astype(np.float32), idx
