@@ -215,22 +215,32 @@ goal:
   tolerance_m: 1.5
 
 zenoh:
-  session_config: deploy/zenoh/peer.json5
-  keys:
-    namespace: ''
-    lidar: ouster/points
-    camera: camera/image_raw
-    camera_compressed: camera/image_raw/compressed
-    camera_info: camera/camera_info
-    odom: odometry/filtered
-    goal: goal_pose
-    gps: gps/fix
-    ground_truth_classes: sim/classes
-    cmd_vel: cmd_vel
-    plan: semnav/plan
-    candidates: semnav/candidates
-    cost_image: semnav/cost_image
-  max_payload_bytes: 16777216
+  session_config: deploy/zenoh/peer.json5   # JSON5 session config (peer mode), relative to this file
+  listen: null              # endpoints to listen on, e.g. ["tcp/127.0.0.1:7448"]; null: as in the file
+  connect: null             # endpoints to connect to, e.g. ["tcp/127.0.0.1:7447"]; null: as in the file
+  multicast_scouting: null  # true/false; null: as in the file (off there)
+  keys:                     # zenoh-bridge-ros2dds convention: ROS 2 topic without the leading slash
+    namespace: ''           # optional prefix of every key, e.g. panther -> panther/cmd_vel
+    lidar: ouster/points                         # sensor_msgs/PointCloud2
+    camera: camera/image_raw                     # sensor_msgs/Image
+    camera_compressed: camera/image_raw/compressed   # sensor_msgs/CompressedImage
+    camera_info: camera/camera_info              # sensor_msgs/CameraInfo (optional)
+    odom: odometry/filtered                      # nav_msgs/Odometry
+    goal: goal_pose                              # geometry_msgs/PoseStamped
+    gps: gps/fix                                 # sensor_msgs/NavSatFix (optional)
+    gps_goal: gps_goal                           # sensor_msgs/NavSatFix used as a goal (optional)
+    ground_truth_classes: sim/classes            # sensor_msgs/Image mono8 class ids (simulator only)
+    cmd_vel: cmd_vel                             # geometry_msgs/Twist, out
+    plan: semnav/plan                            # nav_msgs/Path, out
+    candidates: semnav/candidates                # semnav/Candidates1 binary, out (docs/INTERFACES.md)
+    cost_image: semnav/cost_image                # sensor_msgs/Image mono8, out
+    status: semnav/status                        # queryable: JSON status
+    prompts: semnav/prompts                      # queryable: get / set classes and costs (JSON)
+    goal_control: semnav/goal                    # queryable: get / set the goal (JSON)
+    alive: semnav/alive                          # liveliness token while the runtime runs
+  camera_transport: raw       # raw (camera) or compressed (camera_compressed)
+  max_payload_bytes: 16777216 # [bytes] larger samples are refused (RELIABILITY #7)
+  control_timeout_s: 2.0      # [s] a prompt or goal set waits this long for the runtime's verdict
 
 recording:
   enabled: false

@@ -369,17 +369,29 @@ class ZenohKeys(Section):
     odom: str = "odometry/filtered"
     goal: str = "goal_pose"
     gps: str = "gps/fix"
+    gps_goal: str = "gps_goal"  # sensor_msgs/NavSatFix used as a goal (optional)
     ground_truth_classes: str = "sim/classes"
     cmd_vel: str = "cmd_vel"
     plan: str = "semnav/plan"
     candidates: str = "semnav/candidates"
     cost_image: str = "semnav/cost_image"
+    # introspection and control (queryables and the liveliness token), docs/INTERFACES.md
+    status: str = "semnav/status"
+    prompts: str = "semnav/prompts"
+    goal_control: str = "semnav/goal"
+    alive: str = "semnav/alive"
 
 
 class ZenohConfig(Section):
     session_config: str = "deploy/zenoh/peer.json5"  # JSON5 file, relative to config.yaml
+    # Overrides of the JSON5 file (None: as in the file), e.g. --set 'zenoh.connect=["tcp/127.0.0.1:7447"]'
+    listen: list[str] | None = None  # endpoints to listen on
+    connect: list[str] | None = None  # endpoints to connect to
+    multicast_scouting: bool | None = None
     keys: ZenohKeys = ZenohKeys()
+    camera_transport: Literal["raw", "compressed"] = "raw"  # which camera key to subscribe to
     max_payload_bytes: int = Field(16 * 1024 * 1024, gt=0)  # RELIABILITY #7
+    control_timeout_s: float = Field(2.0, gt=0)  # a prompt/goal set waits this long for the runtime
 
 
 class RecordingConfig(Section):
