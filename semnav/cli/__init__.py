@@ -15,6 +15,7 @@ COMMAND_MODULES: list[str] = [
     "config_cmd",
     "dry_run",
     "bench",
+    "datagen",
     "recording",
     "train",
     "evaluate",

@@ -1,0 +1,84 @@
+"""`semnav datagen`: generate the synthetic training set, or print statistics of one (--stats DIR)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from semnav.cli.common import add_config_args, config_from_args
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "datagen",
+        help="generate the synthetic multi-modal training set (worlds, routes, samples, shards)",
+        description="Generate shards + manifest.json of training samples from procedural worlds, "
+        "or with --stats DIR print counts and histograms of a generated set and draw a few samples.",
+    )
+    add_config_args(p)
+    p.add_argument("--profile", default=None, help="world profile (default: sim.profile)")
+    p.add_argument("--worlds", type=int, default=2, help="number of worlds")
+    p.add_argument("--samples-per-world", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=None, help="output directory")
+    p.add_argument("--workers", type=int, default=1, help="worker processes")
+    p.add_argument(
+        "--world-size", type=float, default=None, metavar="M", help="override the profile's world side [m]"
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--stats", type=Path, default=None, metavar="DIR", help="print statistics of a generated set"
+    )
+    p.add_argument(
+        "--png", type=Path, default=None, help="with --stats: where to draw samples (default DIR/samples.png)"
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from semnav.data.format import FormatError
+
+    if args.stats is not None:
+        from semnav.data.stats import dataset_stats, format_stats, save_sample_grid
+
+        try:
+            st = dataset_stats(args.stats)
+        except FormatError as exc:
+            print(f"datagen --stats: {exc}", file=sys.stderr)
+            return 2
+        print(format_stats(st))
+        if st["n_samples"]:
+            png = save_sample_grid(args.stats, args.png or args.stats / "samples.png")
+            print(f"wrote {png}")
+        return 0
+    if args.out is None:
+        print("datagen: --out DIR is required (or --stats DIR)", file=sys.stderr)
+        return 2
+    if args.worlds < 1 or args.samples_per_world < 1 or args.workers < 1:
+        print("datagen: --worlds, --samples-per-world and --workers must be >= 1", file=sys.stderr)
+        return 2
+    cfg = config_from_args(args)
+    from semnav.data.datagen import generate_dataset
+
+    try:
+        m = generate_dataset(
+            cfg,
+            args.out,
+            n_worlds=args.worlds,
+            samples_per_world=args.samples_per_world,
+            seed=args.seed,
+            profile=args.profile,
+            workers=args.workers,
+            world_size_m=args.world_size,
+            show_progress=not args.no_progress,
+        )
+    except ValueError as exc:
+        print(f"datagen: {exc}", file=sys.stderr)
+        return 2
+    rate = m["n_samples"] / max(m["elapsed_s"], 1e-9)
+    print(
+        f"wrote {m['n_samples']} samples in {len(m['shards'])} shards to {args.out} ({m['elapsed_s']:.1f} s, {rate:.1f} samples/s)"
+    )
+    return 0
