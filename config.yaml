@@ -244,10 +244,12 @@ zenoh:
 
 recording:
   enabled: false
-  directory: recordings
-  chunk_size_bytes: 262144
-  chunk_max_s: 1.0
-  rotate_s: 300.0
+  directory: recordings         # relative to the working directory (systemd: StateDirectory)
+  chunk_size_bytes: 262144      # [bytes] a chunk is finished once it outgrows this...
+  chunk_max_s: 0.5              # [s] ...or once its oldest message is this old: the SIGKILL loss (<= 1)
+  rotate_s: 300.0               # [s] a new file every 5 min
+  compression: zstd             # zstd | lz4 | none (per chunk)
+  queue_max_bytes: 67108864     # [bytes] writer queue; a message beyond it is dropped and counted
 
 latency:
   mode: configured

@@ -17,7 +17,9 @@ from typing import Any
 from semnav.config import RootConfig
 
 # Dotted module names, imported lazily; each exposes CASES.
-CASE_MODULES: list[str] = []
+CASE_MODULES: list[str] = [
+    "semnav.bench.cases_models",
+]
 
 
 @dataclass(frozen=True)

@@ -395,11 +395,15 @@ class ZenohConfig(Section):
 
 
 class RecordingConfig(Section):
+    """MCAP recording (semnav.recording). A SIGKILL loses about the last `chunk_max_s` (RELIABILITY #12)."""
+
     enabled: bool = False
     directory: str = "recordings"
-    chunk_size_bytes: int = Field(256 * 1024, gt=0)
-    chunk_max_s: float = Field(1.0, gt=0)  # RELIABILITY #12
-    rotate_s: float = Field(300.0, gt=0)
+    chunk_size_bytes: int = Field(256 * 1024, gt=0)  # a chunk is finished once it outgrows this
+    chunk_max_s: float = Field(0.5, gt=0, le=1.0)  # ...or once its oldest message is this old [s]
+    rotate_s: float = Field(300.0, gt=0)  # a new file every this many seconds
+    compression: Literal["zstd", "lz4", "none"] = "zstd"
+    queue_max_bytes: int = Field(64 * 1024 * 1024, gt=0)  # writer queue; beyond it messages are dropped
 
 
 class LatencyConfig(Section):
