@@ -1,0 +1,138 @@
+"""A recording process killed with SIGKILL, then salvaged; SIGTERM/SIGINT finish the file.
+
+The producer (tests/recording/producer.py) runs the real-time scheduler with the recorder at the
+shipped defaults (RecordingConfig: chunk_max_s 0.5 s, 256 KiB chunks, zstd) and prints every
+message the recorder accepted, so the loss is measured against what the recorder was handed.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.rosbag2 import Reader as RosbagsReader
+
+from semnav.config.schema import RecordingConfig
+from semnav.recording import has_summary, read_messages, recording_files, salvage
+
+PRODUCER = Path(__file__).with_name("producer.py")
+REPO = Path(__file__).resolve().parents[2]
+
+
+class Producer:
+    def __init__(self, directory: Path):
+        self.proc = subprocess.Popen(
+            [sys.executable, str(PRODUCER), str(directory)],
+            cwd=REPO,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+        )
+        self.lines: list[str] = []
+        self.ready = threading.Event()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line.strip())
+            if line.startswith("READY"):
+                self.ready.set()
+
+    def run_for(self, seconds: float) -> None:
+        assert self.ready.wait(30.0), "the producer did not start"
+        time.sleep(seconds)
+
+    def stop(self, sig: int) -> int:
+        self.proc.send_signal(sig)
+        rc = self.proc.wait(timeout=20.0)
+        self._reader.join(timeout=5.0)
+        assert self.proc.stdout is not None
+        self.proc.stdout.close()
+        return rc
+
+    def acked(self) -> set[tuple[str, int]]:
+        out = set()
+        for line in self.lines:
+            if line.startswith("ACK "):
+                _, topic, t = line.split()
+                out.add((topic, int(t)))
+        return out
+
+
+def test_sigkill_mid_write_then_salvage_loses_at_most_one_second(tmp_path: Path) -> None:
+    chunk_max_s = RecordingConfig().chunk_max_s
+    producer = Producer(tmp_path)
+    try:
+        producer.run_for(2.3)
+    finally:
+        rc = producer.stop(signal.SIGKILL)
+    assert rc == -signal.SIGKILL
+    acked = producer.acked()
+    files = recording_files(tmp_path)
+    assert len(files) == 1 and not has_summary(files[0])  # the crash left no summary
+
+    report = salvage(files[0])
+    assert report.output is not None and has_summary(report.output)
+    recovered = {(m.topic, m.log_time_ns) for m in read_messages(report.output)}
+    # A message is printed just after write() accepted it: at most the one in between can be
+    # recorded without an ACK line.
+    assert len(recovered - acked) <= 1
+    lost = acked - recovered
+    last_acked_ns = max(t for _, t in acked)
+    last_recovered_ns = max(t for _, t in recovered)
+    seconds_lost = max(0, last_acked_ns - last_recovered_ns) / 1e9
+    print(
+        f"\nSIGKILL after 2.3 s: {len(acked)} messages handed to the recorder, {len(recovered)} recovered, "
+        f"{len(lost)} lost ({dict(Counter(t for t, _ in lost))}), {seconds_lost:.3f} s lost "
+        f"(chunk_max_s {chunk_max_s} s); salvage report:\n  " + "\n  ".join(report.summary_lines())
+    )
+    assert len(recovered) > 0.5 * len(acked)
+    assert seconds_lost <= 1.0
+    if lost:  # what is lost is the tail: nothing after a gap was kept
+        assert min(t for _, t in lost) > last_recovered_ns
+    with RosbagsReader(report.output) as reader:
+        assert reader.message_count == len(recovered)
+
+
+def _check_complete(tmp_path: Path, acked: set[tuple[str, int]]) -> None:
+    files = recording_files(tmp_path)
+    assert len(files) == 1 and has_summary(files[0])
+    with open(files[0], "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None and summary.chunk_indexes
+        decoded = [(c.topic, m.log_time, obj) for _, c, m, obj in reader.iter_decoded_messages()]
+    assert {(topic, t) for topic, t, _ in decoded} == acked  # nothing lost on a clean stop
+    clouds = [obj for topic, _, obj in decoded if topic == "/ouster/points"]
+    assert clouds and clouds[0].width == 6144 and len(clouds[0].data) == 6144 * 16
+    with RosbagsReader(files[0]) as rb:
+        assert rb.message_count == len(acked)
+
+
+def test_sigterm_finishes_the_file(tmp_path: Path) -> None:
+    producer = Producer(tmp_path)
+    try:
+        producer.run_for(1.5)
+    finally:
+        rc = producer.stop(signal.SIGTERM)
+    assert rc == 0 and "STOPPED SIGTERM" in producer.lines
+    _check_complete(tmp_path, producer.acked())
+
+
+def test_sigint_finishes_the_file(tmp_path: Path) -> None:
+    producer = Producer(tmp_path)
+    try:
+        producer.run_for(1.0)
+    finally:
+        rc = producer.stop(signal.SIGINT)
+    assert rc == 0 and "STOPPED SIGINT" in producer.lines
+    _check_complete(tmp_path, producer.acked())
