@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from semnav.config.base import Section
 
@@ -207,28 +207,64 @@ def _default_classes() -> list[ClassCost]:
 
 class ClipSegConfig(Section):
     model: str = "CIDAS/clipseg-rd64-refined"  # a hub id or a local directory
-    cache_dir: str | None = None  # None: the Hugging Face default cache
-    input_size_px: int = Field(352, gt=0)
+    cache_dir: str | None = None  # None: the Hugging Face default cache (HF_HUB_CACHE / HF_HOME)
+    allow_download: bool = False  # fetch at start-up when not cached (never with HF_HUB_OFFLINE)
+    input_size_px: int = Field(352, gt=0)  # square model input; a multiple of the patch size (16)
     output_size_px: int = Field(352, gt=0)  # per-class map resolution before resizing to the image
-    precision: Literal["auto", "fp32", "bf16", "fp16"] = "auto"
-    threads: int = Field(2, ge=1)
+    precision: Literal["auto", "fp32", "bf16", "fp16"] = "auto"  # auto: bf16 on AMX/AVX512-BF16 CPUs
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    threads: int = Field(2, ge=1)  # torch intra-op threads
+    channels_last: bool = True  # memory format of the convolutions
 
 
 class OracleConfig(Section):
     """Noise of the ground-truth segmenter used in simulation (never used unless configured)."""
 
-    pixel_flip_prob: float = Field(0.01, ge=0, le=1)
-    blobs_per_frame: float = Field(0.5, ge=0)  # mean number of misclassified blobs
-    blob_radius_px: float = Field(25.0, gt=0)
-    confusion_prob: float = Field(0.02, ge=0, le=1)  # whole-region class confusion
+    pixel_flip_prob: float = Field(0.01, ge=0, le=1)  # per pixel, to a random other class
+    blobs_per_frame: float = Field(0.5, ge=0)  # mean (Poisson) number of misclassified blobs
+    blob_radius_px: float = Field(25.0, gt=0)  # mean blob semi-axis
+    blob_classes: list[str] = Field(default_factory=list)  # classes a blob is read as; empty: any
+    confusion_prob: float = Field(0.02, ge=0, le=1)  # per class per frame: whole-region confusion
+    seed: int = 0
+    map_stride_px: int = Field(4, ge=1)  # probs are (C, H / stride, W / stride)
+    # Simulator class name -> prompt class name, for sim classes whose name is not a prompt class.
+    aliases: dict[str, str] = Field(default_factory=dict)
+    # Prompt class for sim classes with no match; None: the most expensive class (conservative).
+    unmapped_class: str | None = None
 
 
 class SegmentationConfig(Section):
+    # oracle: simulator ground truth + noise (simulation only); clipseg: the paper's model;
+    # flat: every pixel is the cheapest class (no perception).
     backend: Literal["oracle", "clipseg", "flat"] = "oracle"
-    prompt_template: str = "a photo of a {}"
+    prompt_template: str = "a photo of a {}"  # exactly one {} where the class name goes
     classes: list[ClassCost] = Field(default_factory=_default_classes)
     clipseg: ClipSegConfig = ClipSegConfig()
     oracle: OracleConfig = OracleConfig()
+
+    @field_validator("prompt_template")
+    @classmethod
+    def _one_placeholder(cls, v: str) -> str:
+        import string
+
+        fields = [f for _, f, _, _ in string.Formatter().parse(v) if f is not None]
+        if fields != [""]:
+            raise ValueError(f"needs exactly one '{{}}' placeholder for the class name, got {v!r}")
+        return v
+
+    @field_validator("oracle")
+    @classmethod
+    def _oracle_names_known(cls, v: OracleConfig, info: ValidationInfo) -> OracleConfig:
+        names = {c.name for c in info.data.get("classes", [])}
+        if not names:
+            return v
+        bad = [f"aliases.{k}: {t!r}" for k, t in v.aliases.items() if t not in names]
+        bad += [f"blob_classes: {b!r}" for b in v.blob_classes if b not in names]
+        if v.unmapped_class is not None and v.unmapped_class not in names:
+            bad.append(f"unmapped_class: {v.unmapped_class!r}")
+        if bad:
+            raise ValueError(f"unknown class name(s) {', '.join(bad)}; classes are {sorted(names)}")
+        return v
 
 
 # --------------------------------------------------------------------------------------------------
