@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import itertools
 import os
 import socket
 import threading
@@ -145,7 +146,7 @@ def test_blocked_event_loop_stops_the_pings_so_the_watchdog_fires(fake_systemd: 
     n.close()
     _settle(fake_systemd, n.sent)
     pings = fake_systemd.times_of("WATCHDOG=1")
-    gaps = [(a, b - a) for a, b in zip(pings, pings[1:], strict=False)]
+    gaps = [(a, b - a) for a, b in itertools.pairwise(pings)]
     # What systemd would do: fire when no ping arrived within WatchdogSec.
     fired = [(a, gap) for a, gap in gaps if gap > watchdog_s]
     print(
