@@ -210,3 +210,24 @@ class NavaeGenerator:
         self, clouds: np.ndarray, states: np.ndarray, goal_polar: np.ndarray, seed: int | None = None
     ) -> Candidates:
         return self.generate(self.process_observation(clouds), states, goal_polar, seed)
+
+
+def load_generator(cfg: object, device: str | None = None) -> NavaeGenerator:
+    """The generator the config asks for (semnav.config.RootConfig, duck-typed).
+
+    Loads `generator.checkpoint` and checks its architecture against `model` (and the robot's
+    velocity normaliser); a mismatch raises CheckpointError naming each differing field.
+    """
+    from semnav.models.checkpoint import read_config
+    from semnav.models.pointnet import PointNetConfig
+
+    gen_cfg = cfg.generator  # type: ignore[attr-defined]
+    path = Path(gen_cfg.checkpoint)
+    stored = read_config(path)
+    expected = NavaeConfig.from_model_config(
+        cfg.model,  # type: ignore[attr-defined]
+        cfg.robot.max_speed_mps,  # type: ignore[attr-defined]
+        PointNetConfig.from_dict(stored["pointnet"]),
+    )
+    settings = GeneratorSettings.from_config(gen_cfg, cfg.robot.height_m, cfg.elevation.canopy_factor)  # type: ignore[attr-defined]
+    return NavaeGenerator.from_checkpoint(path, expected, settings, device or gen_cfg.device)
