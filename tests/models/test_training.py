@@ -67,7 +67,7 @@ def test_navae_loss_decreases(synth_dir: Path, tiny_cfg: NavaeConfig) -> None:
     batch = data.batch(np.arange(8))
     losses = []
     for _ in range(40):
-        total, terms = module(batch)
+        total, _ = module(batch)
         opt.zero_grad()
         total.backward()
         opt.step()
