@@ -79,6 +79,7 @@ class LidarSim:
             lidar.max_range_m if max_range_m is None else min(max_range_m, lidar.max_range_m)
         )
         self.r = range_samples(max(lidar.min_range_m, 0.05), self.max_range_m, sim.lidar_step_m)  # (S,)
+        self._search = RowSearch(np.broadcast_to(np.arange(lidar.columns)[:, None], self.slope.shape), self.slope, lidar.columns)
         self._cos_az = np.cos(self.col_az)
         self._sin_az = np.sin(self.col_az)
 
@@ -111,10 +112,10 @@ class LidarSim:
         jj = np.clip((px * (1.0 / res)).astype(np.int32), 0, w - 1)
         flat = ii * w + jj  # (C, S)
         surf = world.surface_m.ravel()[flat]  # (C, S)
-        person = self._add_people(world, t_s, ox, oy, cw, sw, surf, flat)
+        person = add_people_to_profiles(world, t_s, ox, oy, cw, sw, self.r, surf, flat, self.max_range_m)
         t = (surf - z0) / r[None, :]  # (C, S) slope of each sample seen from the sensor
         cm = np.maximum.accumulate(t, axis=1)
-        idx = _first_reach(cm, self.slope)  # (C, B), S = no solid hit
+        idx = self._search.first(cm)  # (C, B), S = no solid hit
         n_s = r.size
         hit = idx < n_s
         # Refine the range: linear crossing of t(r) = slope between samples idx-1 and idx.
@@ -133,42 +134,6 @@ class LidarSim:
         return self._points(r_hit, hit, cls, vertical, z0 - ground0, rng)
 
     # ----------------------------------------------------------------------------------------------
-    def _add_people(
-        self,
-        world: World,
-        t_s: float,
-        ox: float,
-        oy: float,
-        cw: NDArray[np.float64],
-        sw: NDArray[np.float64],
-        surf: NDArray[np.float32],
-        flat: NDArray[np.int32],
-    ) -> NDArray[np.bool_]:
-        """Raise the column profiles inside every person's disc; returns the (C, S) person mask."""
-        mask = np.zeros(surf.shape, dtype=bool)
-        if len(world.people) == 0:
-            return mask
-        pos, _ = world.people_at(t_s)
-        r = self.r
-        for px, py in pos:
-            dx, dy = float(px) - ox, float(py) - oy
-            if dx * dx + dy * dy > (self.max_range_m + PERSON_RADIUS_M) ** 2:
-                continue
-            along = cw * dx + sw * dy  # (C,)
-            perp2 = (cw * dy - sw * dx) ** 2
-            cols = np.flatnonzero((perp2 < PERSON_RADIUS_M**2) & (along > 0))
-            if cols.size == 0:
-                continue
-            half = np.sqrt(PERSON_RADIUS_M**2 - perp2[cols])
-            inside = (r[None, :] >= (along[cols] - half)[:, None]) & (
-                r[None, :] <= (along[cols] + half)[:, None]
-            )
-            g = world.ground_m.ravel()[flat[cols]]
-            sub = surf[cols]
-            surf[cols] = np.where(inside, np.maximum(sub, g + PERSON_HEIGHT_M), sub)
-            mask[cols] |= inside
-        return mask
-
     def _canopy(
         self,
         world: World,
@@ -250,21 +215,63 @@ class LidarSim:
         )
 
 
-def _first_reach(cm: NDArray[np.floating], slope: NDArray[np.float64]) -> NDArray[np.intp]:
-    """(C, B) first sample index where the monotone row cm[c] reaches slope[c, b] (S if never).
+def add_people_to_profiles(
+    world: World,
+    t_s: float,
+    ox: float,
+    oy: float,
+    cw: NDArray[np.float64],
+    sw: NDArray[np.float64],
+    r: NDArray[np.float64],
+    surf: NDArray[np.float32],
+    flat: NDArray[np.int32],
+    max_range_m: float,
+) -> NDArray[np.bool_]:
+    """Raise the (C, S) column profiles inside every person's disc in place; returns the person mask."""
+    mask = np.zeros(surf.shape, dtype=bool)
+    if len(world.people) == 0:
+        return mask
+    pos, _ = world.people_at(t_s)
+    for px, py in pos:
+        dx, dy = float(px) - ox, float(py) - oy
+        if dx * dx + dy * dy > (max_range_m + PERSON_RADIUS_M) ** 2:
+            continue
+        along = cw * dx + sw * dy  # (C,)
+        perp2 = (cw * dy - sw * dx) ** 2
+        cols = np.flatnonzero((perp2 < PERSON_RADIUS_M**2) & (along > 0))
+        if cols.size == 0:
+            continue
+        half = np.sqrt(PERSON_RADIUS_M**2 - perp2[cols])
+        inside = (r[None, :] >= (along[cols] - half)[:, None]) & (r[None, :] <= (along[cols] + half)[:, None])
+        g = world.ground_m.ravel()[flat[cols]]
+        sub = surf[cols]
+        surf[cols] = np.where(inside, np.maximum(sub, g + PERSON_HEIGHT_M), sub)
+        mask[cols] |= inside
+    return mask
 
-    Rows are made one monotone array by adding a per-row offset larger than any value spread, so a
-    single `searchsorted` answers every ray.
+
+class RowSearch:
+    """First sample where a monotone profile row reaches each ray's slope, for fixed rays.
+
+    Ray k belongs to row ``rows[k]`` and has slope ``slope[k]``. Profiles are clipped to
+    +-(max |slope| + 1), which changes no answer, so every row fits one fixed span and the rows
+    are one monotone array; the queries are built once, and `first(cm)` is one `searchsorted`.
     """
-    n_c, n_s = cm.shape
-    lo = float(min(cm.min(), slope.min()))
-    hi = float(max(cm.max(), slope.max()))
-    span = hi - lo + 1.0
-    off = np.arange(n_c, dtype=np.float64)[:, None] * span - lo
-    keys = (cm + off).ravel()  # (C*S,) non-decreasing
-    q = (slope + off).ravel()  # (C*B,)
-    pos = np.searchsorted(keys, q, side="left").reshape(slope.shape)
-    return np.minimum(pos - np.arange(n_c)[:, None] * n_s, n_s)
+
+    def __init__(self, rows: NDArray[np.intp], slope: NDArray[np.float64], n_rows: int) -> None:
+        self.rows = rows
+        self.bound = float(np.abs(slope).max()) + 1.0
+        self.span = 2.0 * self.bound + 1.0
+        self.row_off = (np.arange(n_rows, dtype=np.float64) * self.span)[:, None]  # (R, 1)
+        self.q = (slope + rows * self.span).ravel()
+        self.shape = slope.shape
+
+    def first(self, cm: NDArray[np.floating]) -> NDArray[np.intp]:
+        """(shape) first sample index with cm[row] >= slope; S (= cm.shape[1]) if none."""
+        n_s = cm.shape[1]
+        keys = (np.clip(cm, -self.bound, self.bound) + self.row_off).ravel()
+        pos = np.searchsorted(keys, self.q, side="left").reshape(self.shape)
+        return np.minimum(pos - self.rows * n_s, n_s)
 
 
 def canopy_pairs(
@@ -274,11 +281,13 @@ def canopy_pairs(
     yaw: float,
     col_az: NDArray[np.float64],
     max_range_m: float,
+    wrap: bool = True,
 ) -> tuple[NDArray[np.intp], ...] | None:
     """(column, along, perp^2, R, z_c, h) for every column plane that cuts a canopy, by column.
 
     `col_az` (C,) are the column azimuths in the sensor's yaw frame, uniformly spaced from
-    `col_az[0]` (one column of margin covers a tilted mount's small deviations).
+    `col_az[0]` (one column of margin covers a tilted mount's small deviations). `wrap`: the
+    columns cover the full turn (LiDAR); otherwise they span a field of view (camera slices).
     """
     if trees.shape[0] == 0:
         return None
@@ -293,13 +302,19 @@ def canopy_pairs(
     zc = trees[near, 4].astype(np.float64)
     hh = trees[near, 5].astype(np.float64)
     n_c = col_az.size
-    step = 2 * np.pi / n_c
+    step = 2 * np.pi / n_c if wrap else float(col_az[-1] - col_az[0]) / max(n_c - 1, 1)
     rel = np.arctan2(dy, dx) - yaw - col_az[0]
     half = np.where(d > rad, np.arcsin(np.clip(rad / np.maximum(d, 1e-9), 0, 1)), np.pi)
     k0 = np.floor((rel - half) / step).astype(np.int64) - 1
     k1 = np.ceil((rel + half) / step).astype(np.int64) + 1
-    k1 = np.minimum(k1, k0 + n_c - 1)
-    counts = k1 - k0 + 1
+    if wrap:
+        k1 = np.minimum(k1, k0 + n_c - 1)
+    else:
+        rel = (rel + np.pi) % (2 * np.pi) - np.pi
+        k0 = np.floor((rel - half) / step).astype(np.int64) - 1
+        k1 = np.ceil((rel + half) / step).astype(np.int64) + 1
+        k0, k1 = np.maximum(k0, 0), np.minimum(k1, n_c - 1)
+    counts = np.maximum(k1 - k0 + 1, 0)
     tree_of = np.repeat(np.arange(d.size), counts)
     offs = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
     col = (k0[tree_of] + offs) % n_c
