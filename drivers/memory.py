@@ -176,7 +176,9 @@ class MemoryOutputSink(OutputSink):
     def publish_cost_image(self, cost: np.ndarray, max_cost: float, stamp_s: float) -> None:
         c = np.asarray(cost, dtype=np.float32)
         if c.ndim != 2 or not (np.isfinite(max_cost) and max_cost > 0):
-            self.counters.rejected("cost_image", MessageError("shape", f"cost {c.shape}, max_cost {max_cost}"))
+            self.counters.rejected(
+                "cost_image", MessageError("shape", f"cost {c.shape}, max_cost {max_cost}")
+            )
             return
         self.cost_image = (c.copy(), float(max_cost), float(stamp_s))
         self.counters.received("cost_image")

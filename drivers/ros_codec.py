@@ -527,6 +527,7 @@ def decode_odometry(
     msg = _deserialize(data, ODOMETRY, max_bytes)
     pose, twist = msg.pose.pose, msg.twist.twist
     q = pose.orientation
+    _finite("odometry", pose.position.x, pose.position.y, twist.linear.x, twist.angular.z, q.x, q.y, q.z, q.w)
     odom = Odometry(
         x_m=float(pose.position.x),
         y_m=float(pose.position.y),
