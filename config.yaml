@@ -162,7 +162,7 @@ training:
   weight_decay: 0.0001
   lr_decay: 0.9
   lr_decay_every_epochs: 10
-  epochs: 40
+  epochs: 20                    # NaVAE epochs of the shipped recipe (docs/MODEL_CARD.md)
   batch_size: 32
   seed: 0
   loss: lme
@@ -176,7 +176,7 @@ training:
   collision_sigma_px: 2.0       # GK smoothing of the semantic map for L_col [px]
   collision_soft_weight: 0.25   # M_sem of soft cells (grass, dirt); strict cells = 1
   val_fraction: 0.1             # fraction of worlds held out for validation
-  pointnet_epochs: 8
+  pointnet_epochs: 6
   pointnet_batch_size: 16
   pointnet_class_weights: [1.0, 3.0]  # traversable, not
 

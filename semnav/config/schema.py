@@ -313,7 +313,7 @@ class TrainingConfig(Section):
     weight_decay: float = Field(1e-4, ge=0)
     lr_decay: float = Field(0.9, gt=0, le=1)  # exponential decay factor...
     lr_decay_every_epochs: int = Field(10, gt=0)  # ...applied every this many epochs
-    epochs: int = Field(40, gt=0)
+    epochs: int = Field(20, gt=0)  # NaVAE epochs of the shipped recipe (docs/MODEL_CARD.md)
     batch_size: int = Field(32, gt=0)
     seed: int = 0
     loss: Literal["lme", "musevae"] = "lme"  # musevae = the BaseL ablation
@@ -323,7 +323,7 @@ class TrainingConfig(Section):
     collision_sigma_px: float = Field(2.0, gt=0)  # GK: smoothing of the semantic map for L_col [px]
     collision_soft_weight: float = Field(0.25, ge=0, le=1)  # M_sem value of soft cells (strict = 1)
     val_fraction: float = Field(0.1, ge=0, lt=1)  # held-out worlds for validation
-    pointnet_epochs: int = Field(8, gt=0)
+    pointnet_epochs: int = Field(6, gt=0)
     pointnet_batch_size: int = Field(16, gt=0)
     pointnet_class_weights: list[float] = Field(default=[1.0, 3.0])  # traversable, not
 
