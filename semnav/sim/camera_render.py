@@ -25,7 +25,7 @@ from scipy import ndimage
 from semnav.camera import CameraModel
 from semnav.config.schema import SimConfig
 from semnav.sim.classes import ClassTable, SimClass
-from semnav.sim.lidar import RowSearch, add_people_to_profiles, canopy_pairs, range_samples
+from semnav.sim.lidar import RowSearch, _hit_cells, add_people_to_profiles, canopy_pairs, range_samples
 from semnav.sim.world import World
 
 F32 = NDArray[np.float32]
@@ -90,7 +90,12 @@ class CameraRenderer:
         tex = np.array([_TEXTURES.index(t) for t in tb.texture])
         jit = tb.color_jitter
         # Per-class weights of the fine / mid / coarse noise in the brightness.
-        self.w_fine = (jit * (tex == _TEXTURES.index("noise")) + 0.22 * (tex == _TEXTURES.index("blades")) + 0.3 * (tex == _TEXTURES.index("leaves")) + 0.2 * (tex == _TEXTURES.index("bark"))).astype(np.float32)
+        self.w_fine = (
+            jit * (tex == _TEXTURES.index("noise"))
+            + 0.22 * (tex == _TEXTURES.index("blades"))
+            + 0.3 * (tex == _TEXTURES.index("leaves"))
+            + 0.2 * (tex == _TEXTURES.index("bark"))
+        ).astype(np.float32)
         self.w_mid = (0.5 * jit + 0.15 * (tex == _TEXTURES.index("leaves"))).astype(np.float32)
         self.w_coarse = (0.6 * jit).astype(np.float32)
         self.tex_id = tex
@@ -140,7 +145,8 @@ class CameraRenderer:
         r_hit = self.r32[prev] + frac * self.dr32[prev]  # (N,) float32
         surf_f = surf.ravel()
         vertical = (surf_f[f1] - surf_f[f0]) > 0.05
-        cls = world.cls.ravel()[flat.ravel()[f1]]
+        ps = self.pix_slice
+        cls = world.cls.ravel()[_hit_cells(world, ox, oy, cw[ps], sw[ps], r_hit, flat.ravel()[f1], vertical)]
         if person.any():
             cls = np.where(person.ravel()[f1], np.uint8(SimClass.PERSON), cls)
         # Canopies (exact spheroids), only in each canopy's angular box.
@@ -161,11 +167,15 @@ class CameraRenderer:
         return CameraFrame(rgb.reshape(h, w, 3), cls_img.reshape(h, w), depth.reshape(h, w))
 
     # ----------------------------------------------------------------------------------------------
-    def _canopy(self, world: World, ox: float, oy: float, yaw: float, z0: float, r_solid: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _canopy(
+        self, world: World, ox: float, oy: float, yaw: float, z0: float, r_solid: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
         out = np.full(self.slope.shape, np.inf)
         n_sl = self.slice_rel.size
         # canopy_pairs wants uniformly spaced azimuths relative to yaw; the slices are.
-        pairs = canopy_pairs(world.trees, ox, oy, yaw, self.az_mid + self.slice_rel, self.max_range_m, wrap=False)
+        pairs = canopy_pairs(
+            world.trees, ox, oy, yaw, self.az_mid + self.slice_rel, self.max_range_m, wrap=False
+        )
         if pairs is None:
             return out
         col, along, perp2, rad, zc, hh = pairs
@@ -255,7 +265,9 @@ class CameraRenderer:
             col[win] = np.array([0.32, 0.38, 0.46], dtype=np.float32)
         k = np.flatnonzero(vert)
         if k.size:  # vertical faces lit by the sun according to the way they face
-            sun = 0.72 - 0.22 * ((ca[k] * cy - sa[k] * sy) * math.cos(_SUN_AZ) + (sa[k] * cy + ca[k] * sy) * math.sin(_SUN_AZ))
+            sun = 0.72 - 0.22 * (
+                (ca[k] * cy - sa[k] * sy) * math.cos(_SUN_AZ) + (sa[k] * cy + ca[k] * sy) * math.sin(_SUN_AZ)
+            )
             sun = np.where(c[k] == SimClass.STAIRS, sun * 0.7, sun)
             col[k] *= sun[:, None]
         fog = (1.0 - np.exp(rr * self.sec32[px] * np.float32(-1.0 / self.fog_m)))[:, None]

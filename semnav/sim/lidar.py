@@ -79,7 +79,9 @@ class LidarSim:
             lidar.max_range_m if max_range_m is None else min(max_range_m, lidar.max_range_m)
         )
         self.r = range_samples(max(lidar.min_range_m, 0.05), self.max_range_m, sim.lidar_step_m)  # (S,)
-        self._search = RowSearch(np.broadcast_to(np.arange(lidar.columns)[:, None], self.slope.shape), self.slope, lidar.columns)
+        self._search = RowSearch(
+            np.broadcast_to(np.arange(lidar.columns)[:, None], self.slope.shape), self.slope, lidar.columns
+        )
         self._cos_az = np.cos(self.col_az)
         self._sin_az = np.sin(self.col_az)
 
@@ -128,7 +130,9 @@ class LidarSim:
         frac = np.where(np.isfinite(frac), frac, 1.0)
         r_hit = np.where(idx > 0, r[prev] + frac * (r[safe] - r[prev]), r[safe])
         vertical = (surf[rows, safe] - surf[rows, prev]) > 0.05  # hit a vertical face
-        cls = world.cls.ravel()[flat[rows, safe]]
+        cls = world.cls.ravel()[
+            _hit_cells(world, ox, oy, cw[:, None], sw[:, None], r_hit, flat[rows, safe], vertical)
+        ]
         cls = np.where(person[rows, safe], np.uint8(SimClass.PERSON), cls)
         r_hit, hit, cls, vertical = self._canopy(world, ox, oy, yaw, z0, r_hit, hit, cls, vertical)
         return self._points(r_hit, hit, cls, vertical, z0 - ground0, rng)
@@ -248,6 +252,24 @@ def add_people_to_profiles(
         surf[cols] = np.where(inside, np.maximum(sub, g + PERSON_HEIGHT_M), sub)
         mask[cols] |= inside
     return mask
+
+
+def _hit_cells(
+    world: World,
+    ox: float,
+    oy: float,
+    cw: NDArray[np.floating],
+    sw: NDArray[np.floating],
+    r_hit: NDArray[np.floating],
+    sample_cell: NDArray[np.integer],
+    vertical: NDArray[np.bool_],
+) -> NDArray[np.int64]:
+    """Flat cell of each hit: the refined ground point, or the face's own sample for a vertical hit."""
+    res = world.resolution_m
+    h, w = world.shape
+    i = np.clip(((oy + sw * r_hit) * (1.0 / res)).astype(np.int64), 0, h - 1)
+    j = np.clip(((ox + cw * r_hit) * (1.0 / res)).astype(np.int64), 0, w - 1)
+    return np.where(vertical, sample_cell, i * w + j)
 
 
 class RowSearch:

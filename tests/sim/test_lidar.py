@@ -1,0 +1,82 @@
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from semnav.config import RootConfig
+from semnav.sim.classes import SimClass
+from semnav.sim.lidar import LidarSim
+from semnav.sim.world import add_tree, flat_world
+
+
+def test_flat_world_ring_distances(cfg: RootConfig) -> None:
+    world = flat_world(140.0)
+    lidar = LidarSim(cfg.lidar, cfg.sim)
+    scan = lidar.scan(world, (70.0, 70.0, 0.4), rng=None)
+    T = np.asarray(cfg.lidar.T_base_lidar)
+    h = T[2, 3]
+    half = math.radians(cfg.lidar.vertical_fov_deg / 2)
+    elev = np.linspace(half, -half, cfg.lidar.beams)
+    for ring in (63, 55, 45, 40):
+        m = scan.ring == ring
+        assert m.sum() == cfg.lidar.columns  # every column returns on a flat ground
+        d = np.hypot(scan.points[m, 0] - T[0, 3], scan.points[m, 1] - T[1, 3])
+        expected = h / math.tan(-elev[ring])
+        np.testing.assert_allclose(d, expected, rtol=2e-3, atol=0.02)
+        np.testing.assert_allclose(scan.points[m, 2], 0.0, atol=0.02)
+    # Beams above the horizon see nothing on an empty world; those a bit below reach past max range.
+    assert not (scan.ring < cfg.lidar.beams // 2).any()
+    assert (scan.range_m <= cfg.lidar.max_range_m + 1e-3).all()
+    assert (scan.classes == SimClass.PAVEMENT).all()
+
+
+def test_wall_seen_at_known_distance(cfg: RootConfig) -> None:
+    world = flat_world(60.0)
+    res = world.resolution_m
+    # A 2 m wall whose face is at world x = 40.0, robot at x = 30 facing +x: 10 m from the base.
+    j0 = round(40.0 / res)
+    world.cls[:, j0 : j0 + 3] = SimClass.WALL
+    world.surface_m[:, j0 : j0 + 3] = 2.0
+    lidar = LidarSim(cfg.lidar, cfg.sim)
+    scan = lidar.scan(world, (30.0, 30.0, 0.0), rng=None)
+    front = (scan.column == 0) & (scan.classes == SimClass.WALL)
+    assert front.sum() >= 5
+    np.testing.assert_allclose(scan.points[front, 0], 10.0, atol=0.11)
+    assert (scan.points[front, 2] <= 2.0 + 1e-3).all()
+    # Facing away (yaw = pi) the wall is behind: column C/2 sees it at x = -10 in the base frame.
+    back = lidar.scan(world, (30.0, 30.0, math.pi), rng=None)
+    m = (back.column == cfg.lidar.columns // 2) & (back.classes == SimClass.WALL)
+    np.testing.assert_allclose(back.points[m, 0], -10.0, atol=0.11)
+
+
+def test_canopy_seen_robot_passes_under(cfg: RootConfig) -> None:
+    world = flat_world(40.0, surface=int(SimClass.GRASS))
+    add_tree(world, 26.0, 20.0, trunk_r=0.2, canopy_r=3.0, bottom_m=2.5, depth_m=3.0)
+    lidar = LidarSim(cfg.lidar, cfg.sim)
+    scan = lidar.scan(world, (18.0, 20.0, 0.0), rng=None)
+    canopy = scan.classes == SimClass.CANOPY
+    assert canopy.sum() > 50
+    assert (scan.points[canopy, 2] >= 2.5 - 0.05).all()  # never below the canopy's bottom
+    assert (scan.classes == SimClass.TREE).any()  # the trunk
+    # The canopy is a floating layer: the ground under it keeps its class and height.
+    i, j = int(20.0 / world.resolution_m), int(24.0 / world.resolution_m)
+    assert world.cls[i, j] == SimClass.GRASS and world.surface_m[i, j] == 0.0
+    assert np.isfinite(world.canopy_bottom_m[i, j])
+    from semnav.sim.classes import ClassTable
+    from semnav.sim.robot import Footprint
+
+    fp = Footprint(cfg.robot.footprint_m, world.resolution_m)
+    assert not fp.hits(world, ClassTable(cfg.sim), (24.0, 20.0, 0.0))  # under the canopy: free
+    assert fp.hits(world, ClassTable(cfg.sim), (25.7, 20.0, 0.0))  # against the trunk: collision
+
+
+def test_dropout_and_noise_are_seeded(cfg: RootConfig) -> None:
+    world = flat_world(80.0)
+    lidar = LidarSim(cfg.lidar, cfg.sim)
+    a = lidar.scan(world, (40.0, 40.0, 0.0), rng=np.random.default_rng(3))
+    b = lidar.scan(world, (40.0, 40.0, 0.0), rng=np.random.default_rng(3))
+    clean = lidar.scan(world, (40.0, 40.0, 0.0), rng=None)
+    np.testing.assert_array_equal(a.points, b.points)
+    kept = len(a) / len(clean)
+    assert abs(kept - (1 - cfg.lidar.dropout)) < 0.01
