@@ -1,0 +1,530 @@
+"""`semnav frame`: trajectory selection (Sec. III-B) on one recorded frame, from files.
+
+    semnav frame --cloud 000000.bin --image 000000.png --calib 000000.txt --goal 12,2 \\
+        --lidar-to-base 0,0,1.73 --out-dir out/ --json out/frame.json
+
+Inputs: a LiDAR cloud (KITTI float32 ``.bin`` x y z intensity, ``.npy`` (N, >=3), or ``.pcd``), an
+RGB image, and a calibration: a KITTI object calib ``.txt`` (P2, R0_rect, Tr_velo_to_cam; the image
+is rectified, so no distortion) or a YAML with ``K`` (3x3), ``distortion`` (k1 k2 p1 p2 k3) and
+``T_lidar_to_camera`` (4x4, camera_point = T @ lidar_point), optionally ``width``/``height``.
+Without ``--calib`` the config's camera and ``lidar.T_base_lidar`` are used.
+
+Candidates are the arc fan unless ``--checkpoint`` names a NaVAE checkpoint. With no segmentation
+model, the cost map is flat (every pixel ``--flat-cost``); ``--cost-image`` reads a precomputed
+(H, W) cost image (.npy) instead. Writes ``overlay.png`` (candidates on the image: green feasible,
+red colliding, blue the selected one) and ``elevation.png`` (top-down elevation map with the
+candidates) into ``--out-dir``, and with ``--json`` the per-candidate results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from semnav.cli.common import add_config_args, config_from_args
+
+FloatArray = NDArray[np.float64]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "frame",
+        help="run trajectory selection on one recorded frame (cloud + image + calibration)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--cloud", required=True, metavar="PATH", help="LiDAR cloud: .bin (KITTI), .npy or .pcd")
+    p.add_argument("--image", required=True, metavar="PATH", help="RGB image (png, jpg)")
+    p.add_argument("--calib", default=None, metavar="PATH", help="KITTI calib .txt or YAML (default: config)")
+    p.add_argument(
+        "--lidar-to-base",
+        default=None,
+        metavar="X,Y,Z[,ROLL,PITCH,YAW]",
+        help="pose of the LiDAR in the base frame [m, deg] (or 16 numbers, a row-major 4x4); "
+        "default: config lidar.T_base_lidar. KITTI: 0,0,1.73",
+    )
+    p.add_argument("--goal", default="10,0", metavar="X,Y", help="goal in the base frame [m] (default 10,0)")
+    p.add_argument(
+        "--classes",
+        default=None,
+        metavar="NAME=COST,...",
+        help="segmentation classes and costs (default: config segmentation.classes)",
+    )
+    p.add_argument(
+        "--checkpoint", default=None, metavar="PATH", help="NaVAE checkpoint (default: the arc fan)"
+    )
+    p.add_argument("--k", type=int, default=None, help="number of arcs (default: config generator.samples)")
+    p.add_argument("--cost-image", default=None, metavar="PATH", help="precomputed (H, W) cost image, .npy")
+    p.add_argument("--flat-cost", type=float, default=0.0, help="cost of the flat map with no segmenter")
+    p.add_argument(
+        "--out-dir", default="frame_out", metavar="DIR", help="where the PNGs go (default frame_out)"
+    )
+    p.add_argument(
+        "--json", dest="json_path", default=None, metavar="PATH", help="write per-candidate results"
+    )
+    add_config_args(p)
+    p.set_defaults(func=_run)
+
+
+# --------------------------------------------------------------------------------------------------
+# Inputs
+# --------------------------------------------------------------------------------------------------
+class InputError(ValueError):
+    """A bad input file or option; reported as one line, exit code 2."""
+
+
+def read_pcd(path: Path) -> NDArray[np.float32]:
+    """(N, 3 or 4) x y z [intensity] from a PCD file (ascii or binary; not binary_compressed)."""
+    raw = path.read_bytes()
+    header: dict[str, list[str]] = {}
+    pos = 0
+    while True:
+        end = raw.find(b"\n", pos)
+        if end < 0:
+            raise InputError(f"{path}: truncated PCD header")
+        line = raw[pos:end].decode("ascii", errors="replace").strip()
+        pos = end + 1
+        if not line or line.startswith("#"):
+            continue
+        key, *vals = line.split()
+        header[key.upper()] = vals
+        if key.upper() == "DATA":
+            break
+    try:
+        fields = header["FIELDS"]
+        sizes = [int(s) for s in header["SIZE"]]
+        types = header["TYPE"]
+        counts = [int(c) for c in header.get("COUNT", ["1"] * len(fields))]
+        n = (
+            int(header["POINTS"][0])
+            if "POINTS" in header
+            else int(header["WIDTH"][0]) * int(header["HEIGHT"][0])
+        )
+        data_kind = header["DATA"][0].lower()
+    except (KeyError, ValueError, IndexError) as exc:
+        raise InputError(f"{path}: malformed PCD header ({exc})") from None
+    if not {"x", "y", "z"} <= set(fields):
+        raise InputError(f"{path}: PCD needs fields x y z, has {fields}")
+    kinds = {"F": "f", "I": "i", "U": "u"}
+    dtype = np.dtype(
+        [
+            (f if c == 1 else f"{f}_{i}", f"<{kinds[t]}{s}")
+            for f, s, t, c in zip(fields, sizes, types, counts, strict=True)
+            for i in range(c)
+        ]
+    )
+    if data_kind == "ascii":
+        table = np.loadtxt(raw[pos:].decode("ascii").splitlines(), ndmin=2)
+        if table.shape[0] != n:
+            raise InputError(f"{path}: PCD says {n} points, found {table.shape[0]}")
+        arr = np.zeros(n, dtype)
+        for i, name in enumerate(dtype.names or ()):
+            arr[name] = table[:, i]
+    elif data_kind == "binary":
+        if len(raw) - pos < n * dtype.itemsize:
+            raise InputError(f"{path}: PCD binary data is shorter than {n} points")
+        arr = np.frombuffer(raw, dtype, count=n, offset=pos)
+    else:
+        raise InputError(f"{path}: PCD DATA {data_kind} is not supported (convert to binary or ascii)")
+    cols = [arr["x"], arr["y"], arr["z"]]
+    if "intensity" in fields:
+        cols.append(arr["intensity"])
+    return np.stack(cols, axis=1).astype(np.float32)
+
+
+def load_cloud(path: str | Path) -> NDArray[np.float32]:
+    """(N, >=3) cloud in the LiDAR frame from .bin (KITTI float32 x y z i), .npy or .pcd."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"cloud: no such file {p}")
+    suffix = p.suffix.lower()
+    if suffix == ".bin":
+        raw = np.fromfile(p, dtype=np.float32)
+        if raw.size % 4:
+            raise InputError(
+                f"{p}: KITTI .bin must hold float32 x y z intensity (size {raw.size} is not a multiple of 4)"
+            )
+        pts = raw.reshape(-1, 4)
+    elif suffix == ".npy":
+        pts = np.load(p, allow_pickle=False)
+    elif suffix == ".pcd":
+        pts = read_pcd(p)
+    else:
+        raise InputError(f"{p}: unknown cloud format {suffix!r} (expected .bin, .npy or .pcd)")
+    if pts.ndim != 2 or pts.shape[1] < 3:
+        raise InputError(f"{p}: expected shape (N, >=3), got {pts.shape}")
+    return np.asarray(pts, dtype=np.float32)
+
+
+def _floats(text: str, name: str) -> list[float]:
+    try:
+        vals = [float(v) for v in text.replace(",", " ").split()]
+    except ValueError:
+        raise InputError(f"{name}: expected numbers, got {text!r}") from None
+    if not all(math.isfinite(v) for v in vals):
+        raise InputError(f"{name}: values must be finite, got {text!r}")
+    return vals
+
+
+def parse_pose(text: str) -> FloatArray:
+    """'x,y,z[,roll,pitch,yaw]' [m, deg] or 16 numbers -> (4, 4) base <- lidar transform."""
+    v = _floats(text, "--lidar-to-base")
+    if len(v) == 16:
+        return np.array(v).reshape(4, 4)
+    if len(v) not in (3, 6):
+        raise InputError(f"--lidar-to-base: expected 3, 6 or 16 numbers, got {len(v)}")
+    roll, pitch, yaw = np.radians(v[3:6]) if len(v) == 6 else (0.0, 0.0, 0.0)
+    cr, sr, cp, sp, cy, sy = (
+        np.cos(roll),
+        np.sin(roll),
+        np.cos(pitch),
+        np.sin(pitch),
+        np.cos(yaw),
+        np.sin(yaw),
+    )
+    R = np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )  # Rz(yaw) Ry(pitch) Rx(roll)
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = v[:3]
+    return T
+
+
+def parse_goal(text: str) -> FloatArray:
+    v = _floats(text, "--goal")
+    if len(v) != 2:
+        raise InputError(f"--goal: expected X,Y, got {text!r}")
+    return np.array(v)
+
+
+def parse_classes(text: str) -> list[tuple[str, float]]:
+    out = []
+    for item in text.split(","):
+        name, sep, cost = item.partition("=")
+        if not sep or not name.strip():
+            raise InputError(f"--classes: expected NAME=COST,..., got {item!r}")
+        c = _floats(cost, f"--classes {name.strip()}")
+        if len(c) != 1:
+            raise InputError(f"--classes: one cost per class, got {item!r}")
+        out.append((name.strip(), c[0]))
+    return out
+
+
+def _matrix(values: Any, shape: tuple[int, int], name: str) -> FloatArray:
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.size != shape[0] * shape[1]:
+        raise InputError(f"{name}: expected {shape[0]}x{shape[1]} numbers, got shape {arr.shape}")
+    return arr.reshape(shape)
+
+
+def load_calibration(path: str | Path) -> tuple[FloatArray, FloatArray, FloatArray, tuple[int, int] | None]:
+    """KITTI object calib .txt or YAML -> (K (3, 3), distortion (5,), T_cam_lidar (4, 4), (w, h) or None)."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"calib: no such file {p}")
+    if p.suffix.lower() in (".yaml", ".yml"):
+        import yaml
+
+        doc = yaml.safe_load(p.read_text()) or {}
+        if not isinstance(doc, dict):
+            raise InputError(f"{p}: expected a mapping with K, distortion, T_lidar_to_camera")
+        T_key = next((k for k in ("T_lidar_to_camera", "T_cam_lidar") if k in doc), None)
+        if "K" not in doc or T_key is None:
+            raise InputError(f"{p}: needs K and T_lidar_to_camera (have {sorted(doc)})")
+        dist = np.asarray(doc.get("distortion", [0.0] * 5), dtype=np.float64)
+        if dist.shape != (5,):
+            raise InputError(
+                f"{p}: distortion: expected 5 coefficients k1 k2 p1 p2 k3, got shape {dist.shape}"
+            )
+        size = (int(doc["width"]), int(doc["height"])) if "width" in doc and "height" in doc else None
+        return _matrix(doc["K"], (3, 3), "K"), dist, _matrix(doc[T_key], (4, 4), T_key), size
+    # KITTI object detection calib: "P2: 12 numbers", "R0_rect: 9", "Tr_velo_to_cam: 12".
+    rows: dict[str, list[float]] = {}
+    for line in p.read_text().splitlines():
+        key, sep, rest = line.partition(":")
+        if sep and rest.strip():
+            rows[key.strip()] = _floats(rest, f"{p}:{key.strip()}")
+    try:
+        P2 = _matrix(rows["P2"], (3, 4), "P2")
+        R0 = _matrix(rows.get("R0_rect", list(np.eye(3).ravel())), (3, 3), "R0_rect")
+        Tr = _matrix(rows["Tr_velo_to_cam"], (3, 4), "Tr_velo_to_cam")
+    except KeyError as exc:
+        raise InputError(f"{p}: KITTI calib needs {exc.args[0]} (have {sorted(rows)})") from None
+    K = P2[:, :3]
+    # P2 = K [I | t]: camera 2 sits t away from the rectified reference camera 0.
+    T_c2_c0 = np.eye(4)
+    T_c2_c0[:3, 3] = np.linalg.solve(K, P2[:, 3])
+    R0_4 = np.eye(4)
+    R0_4[:3, :3] = R0
+    T_c0_velo = np.vstack([Tr, [0.0, 0.0, 0.0, 1.0]])
+    return K, np.zeros(5), T_c2_c0 @ R0_4 @ T_c0_velo, None
+
+
+# --------------------------------------------------------------------------------------------------
+# Pictures
+# --------------------------------------------------------------------------------------------------
+GREEN = (60, 200, 60)  # BGR
+RED = (50, 50, 230)
+BLUE = (255, 120, 0)
+
+
+def _label(img: NDArray[np.uint8], lines: list[str]) -> None:
+    """White text lines on a dark box at the top left, in place."""
+    import cv2
+
+    font, fs = cv2.FONT_HERSHEY_SIMPLEX, 0.45
+    w = max(cv2.getTextSize(t, font, fs, 1)[0][0] for t in lines) + 12
+    h = 18 * len(lines) + 8
+    box = img[:h, :w]
+    box[:] = (box * 0.35).astype(np.uint8)
+    for i, text in enumerate(lines):
+        cv2.putText(img, text, (6, 17 + 18 * i), font, fs, (255, 255, 255), 1, cv2.LINE_AA)
+
+
+def _densify(traj_xy: FloatArray, per_segment: int = 8) -> FloatArray:
+    """(T, 2) -> (T * per_segment + 1, 2): the path from the origin, with points between waypoints."""
+    pts = np.vstack([[0.0, 0.0], traj_xy])
+    f = np.linspace(0.0, 1.0, per_segment, endpoint=False)
+    seg = pts[:-1, None] + f[None, :, None] * np.diff(pts, axis=0)[:, None]
+    return np.vstack([seg.reshape(-1, 2), pts[-1:]])
+
+
+def draw_overlay(
+    rgb_bgr: NDArray[np.uint8], sel: Any, camera: Any, note: str | None, cost_img: Any
+) -> NDArray[np.uint8]:
+    """Candidates projected on the image (green feasible, red colliding, blue selected), Fig. 1 style."""
+    import cv2
+
+    img = rgb_bgr.copy()
+    if cost_img is not None and np.ptp(cost_img) > 0:
+        c = cv2.resize(
+            np.asarray(cost_img, np.float32), (img.shape[1], img.shape[0]), interpolation=cv2.INTER_NEAREST
+        )
+        c8 = np.clip(c / max(float(c.max()), 1e-6) * 255.0, 0, 255).astype(np.uint8)
+        img = cv2.addWeighted(img, 0.65, cv2.applyColorMap(c8, cv2.COLORMAP_VIRIDIS), 0.35, 0.0)
+    order = sorted(range(len(sel.candidates)), key=lambda k: (bool(sel.feasible[k]), k == sel.selected))
+    for k in order:
+        dense = _densify(sel.candidates[k])
+        xyz = np.column_stack([dense, sel.emap.ground_height(dense)])
+        proj = camera.project(xyz)
+        front = ~proj.behind_camera
+        uv = np.clip(np.nan_to_num(proj.uv), -1e4, 1e4)
+        chosen = k == sel.selected
+        color = BLUE if chosen else (GREEN if sel.feasible[k] else RED)
+        for a in range(len(uv) - 1):
+            if front[a] and front[a + 1]:
+                p0 = (round(uv[a, 0]), round(uv[a, 1]))
+                p1 = (round(uv[a + 1, 0]), round(uv[a + 1, 1]))
+                if chosen:
+                    cv2.line(img, p0, p1, (0, 0, 0), 7, cv2.LINE_AA)
+                cv2.line(img, p0, p1, color, 4 if chosen else 1, cv2.LINE_AA)
+        if chosen:
+            wp = camera.project(
+                np.column_stack([sel.candidates[k], sel.emap.ground_height(sel.candidates[k])])
+            )
+            for u, v in wp.uv[wp.valid]:
+                cv2.circle(img, (round(u), round(v)), 4, (255, 255, 255), -1, cv2.LINE_AA)
+    lines = [
+        f"K={len(sel.candidates)}  feasible={int(sel.feasible.sum())}  selected={sel.selected}",
+        "green: feasible  red: colliding  blue: selected",
+    ]
+    if note:
+        lines.append(note)
+    _label(img, lines)
+    return img
+
+
+def draw_topdown(sel: Any, goal_xy: FloatArray, footprint_m: float, scale: int = 4) -> NDArray[np.uint8]:
+    """Top-down elevation map, forward up and left to the left, with the candidates and the goal."""
+    import cv2
+
+    emap = sel.emap
+    n_x, n_y = emap.shape
+    h = emap.height_m
+    lo, hi = -0.5, 1.5  # colour range [m]
+    norm = np.clip((np.nan_to_num(h, nan=lo) - lo) / (hi - lo) * 255.0, 0, 255).astype(np.uint8)
+    img = cv2.applyColorMap(norm, cv2.COLORMAP_TURBO)
+    img[np.isnan(h)] = (70, 70, 70)
+    img = img[::-1, ::-1]  # row 0 = farthest forward, col 0 = farthest left
+    img = cv2.resize(img, (n_y * scale, n_x * scale), interpolation=cv2.INTER_NEAREST)
+    x0, y0 = emap.origin_m
+    res = emap.resolution_m
+
+    def px(xy: FloatArray) -> NDArray[np.int32]:
+        xy = np.atleast_2d(xy)
+        r = (n_x - (xy[:, 0] - x0) / res) * scale
+        c = (n_y - (xy[:, 1] - y0) / res) * scale
+        return np.clip(np.column_stack([c, r]), -1e4, 1e4).round().astype(np.int32)
+
+    order = sorted(range(len(sel.candidates)), key=lambda k: (bool(sel.feasible[k]), k == sel.selected))
+    for k in order:
+        chosen = k == sel.selected
+        color = BLUE if chosen else (GREEN if sel.feasible[k] else RED)
+        pts = px(np.vstack([[0.0, 0.0], sel.candidates[k]]))
+        if chosen:
+            cv2.polylines(img, [pts], False, (0, 0, 0), 6, cv2.LINE_AA)
+        cv2.polylines(img, [pts], False, color, 3 if chosen else 1, cv2.LINE_AA)
+        fc = int(sel.collision.first_collision[k])
+        if fc >= 0:
+            cv2.drawMarker(
+                img, tuple(int(v) for v in px(sel.candidates[k][fc])[0]), RED, cv2.MARKER_TILTED_CROSS, 8, 2
+            )
+    half = footprint_m / 2.0
+    corners = px(np.array([[half, half], [half, -half], [-half, -half], [-half, half]]))
+    cv2.polylines(img, [corners], True, (255, 255, 255), 2)
+    g = px(goal_xy)[0]
+    H, W = img.shape[:2]
+    gx, gy = int(np.clip(g[0], 6, W - 7)), int(np.clip(g[1], 6, H - 7))
+    cv2.drawMarker(img, (gx, gy), (255, 0, 255), cv2.MARKER_STAR, 18, 2)
+    label = [
+        f"elevation [m]: {lo:g} (blue) .. {hi:g} (red), grey = unknown",
+        f"known {100 * emap.known_fraction:.1f}%   x forward (up), y left",
+    ]
+    _label(img, label)
+    # 1 m scale bar at the bottom left.
+    y_bar = H - 12
+    cv2.line(img, (10, y_bar), (10 + round(scale / res), y_bar), (255, 255, 255), 3)
+    cv2.putText(
+        img, "1 m", (14 + round(scale / res), y_bar + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1
+    )
+    return img
+
+
+# --------------------------------------------------------------------------------------------------
+# The command
+# --------------------------------------------------------------------------------------------------
+def _navae_candidates(
+    args: argparse.Namespace, cfg: Any, points_base: NDArray[np.float32], goal_xy: FloatArray
+):
+    """HOOK: candidates from a NaVAE checkpoint (Sec. III-A). One frame has no history, so the cloud
+    is repeated N_l times and the robot is taken as standing still."""
+    try:
+        from semnav.models.inference import GeneratorSettings, NavaeGenerator
+    except ImportError as exc:  # the model package is built separately
+        raise InputError(
+            f"--checkpoint: the NaVAE model (semnav.models) is not available here ({exc})"
+        ) from None
+    settings = GeneratorSettings.from_config(cfg.generator, cfg.robot.height_m, cfg.elevation.canopy_factor)
+    gen = NavaeGenerator.from_checkpoint(args.checkpoint, settings=settings, device="cpu")
+    rng = np.random.default_rng(0)
+    pts = points_base[np.isfinite(points_base[:, :4]).all(axis=1)][:, :4]
+    n_p = cfg.model.n_points
+    if len(pts) == 0:
+        raise InputError("--checkpoint: the cloud has no finite points")
+    idx = rng.choice(len(pts), n_p, replace=len(pts) < n_p)
+    clouds = np.repeat(pts[idx][None], cfg.model.n_clouds, axis=0)
+    states = np.zeros((cfg.model.history_states, 4), np.float32)
+    goal_polar = np.array([np.hypot(*goal_xy), np.arctan2(goal_xy[1], goal_xy[0])], np.float32)
+    cands = gen(clouds, states, goal_polar, seed=0)
+    return np.asarray(cands.trajectories_m, np.float64), np.asarray(cands.feasible, bool)
+
+
+def _run(args: argparse.Namespace) -> int:
+    try:
+        return _frame(args)
+    except InputError as exc:
+        print(f"frame: {exc}", file=sys.stderr)
+        return 2
+
+
+def _frame(args: argparse.Namespace) -> int:
+    import cv2
+
+    from semnav.camera import CameraModel
+    from semnav.selection.costmap import flat_cost_image
+    from semnav.selection.elevation import to_base_frame
+    from semnav.selection.pipeline import default_candidates, select_on_frame
+
+    cfg = config_from_args(args)
+    goal = parse_goal(args.goal)
+    classes = (
+        parse_classes(args.classes) if args.classes else [(c.name, c.cost) for c in cfg.segmentation.classes]
+    )
+    T_base_lidar = (
+        parse_pose(args.lidar_to_base) if args.lidar_to_base else np.asarray(cfg.lidar.T_base_lidar)
+    )
+
+    cloud = load_cloud(args.cloud)
+    bgr = cv2.imread(str(args.image), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise InputError(f"image: cannot read {args.image}")
+    height, width = bgr.shape[:2]
+    if args.calib:
+        K, dist, T_cam_lidar, size = load_calibration(args.calib)
+        if size is not None and size != (width, height):
+            raise InputError(f"calib is for {size[0]}x{size[1]} but the image is {width}x{height}")
+        camera = CameraModel(K, dist, T_cam_lidar @ np.linalg.inv(T_base_lidar), width, height)
+    else:
+        camera = CameraModel.from_config(cfg.camera)
+        if camera.image_shape != (height, width):
+            raise InputError(
+                f"config camera is {camera.width_px}x{camera.height_px} but the image is {width}x{height}; pass --calib"
+            )
+    points = to_base_frame(cloud, T_base_lidar)
+
+    note = None
+    if args.cost_image:
+        cost_img = np.load(args.cost_image, allow_pickle=False)
+        if cost_img.ndim != 2:
+            raise InputError(f"--cost-image: expected shape (H, W), got {cost_img.shape}")
+        print(f"cost map: {args.cost_image} ({cost_img.shape[1]}x{cost_img.shape[0]})")
+    else:
+        # No segmentation model in this command yet: every pixel costs the same.
+        cost_img = flat_cost_image((height, width), args.flat_cost)
+        note = f"flat cost map ({args.flat_cost:g}): no segmentation model"
+        names = ", ".join(f"{n}={c:g}" for n, c in classes)
+        print(
+            f"cost map: FLAT, every pixel {args.flat_cost:g} (no segmentation model; classes {names} unused)"
+        )
+
+    ok = None
+    if args.checkpoint:
+        candidates, ok = _navae_candidates(args, cfg, points, goal)
+        print(f"candidates: {len(candidates)} from NaVAE checkpoint {args.checkpoint}")
+    else:
+        candidates = default_candidates(cfg, args.k)
+        print(f"candidates: {len(candidates)} arcs (no --checkpoint)")
+
+    sel = select_on_frame(points, camera, cost_img, goal, cfg, candidates, ok)
+    em = sel.emap
+    print(
+        f"cloud: {em.n_points} points; used {em.n_used}, dropped {em.n_nonfinite} NaN/Inf, "
+        f"{em.n_canopy} canopy (> {em.canopy_cut_m:.2f} m), {em.n_outside} off the map"
+    )
+    print(f"elevation map: {em.shape[0]}x{em.shape[1]} cells, {100 * em.known_fraction:.1f}% known")
+    print(
+        f"collision filter: {int(sel.feasible.sum())}/{len(candidates)} feasible "
+        f"(step {sel.collision.step_m:g} m, baseline {sel.collision.baseline_m:g} m, "
+        f"theta_max {cfg.collision.theta_max_deg:g} deg, unknown {cfg.collision.unknown.mode})"
+    )
+    if sel.selected is None:
+        print("selected: none (no feasible candidate: the runtime would turn in place)")
+    else:
+        k = sel.selected
+        print(
+            f"selected: {k}  J={sel.semantic_cost[k]:.3f}  J_goal={sel.goal_cost[k]:.3f}  "
+            f"total={sel.scores.total[k]:.3f}  end=({sel.candidates[k, -1, 0]:.2f}, {sel.candidates[k, -1, 1]:.2f}) m"
+        )
+
+    out = Path(args.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(out / "overlay.png"), draw_overlay(bgr, sel, camera, note, None if note else cost_img))
+    cv2.imwrite(str(out / "elevation.png"), draw_topdown(sel, goal, cfg.robot.footprint_m))
+    print(f"wrote {out / 'overlay.png'} and {out / 'elevation.png'}")
+    if args.json_path:
+        Path(args.json_path).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json_path).write_text(json.dumps(sel.to_json(), indent=1) + "\n")
+        print(f"wrote {args.json_path}")
+    return 0

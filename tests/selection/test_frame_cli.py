@@ -1,0 +1,119 @@
+"""`semnav frame` end to end on a synthetic frame generated here."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from semnav.cli import main
+from semnav.cli.frame import load_cloud, parse_pose, read_pcd
+
+from .synthetic_frame import BLOCK_X, write_frame
+
+
+@pytest.fixture(scope="module")
+def frame(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    return write_frame(tmp_path_factory.mktemp("frame"))
+
+
+def _run(frame: dict[str, Path], out: Path, *extra: str) -> dict:
+    js = out / "frame.json"
+    rc = main(
+        ["frame", "--cloud", str(frame["cloud"]), "--image", str(frame["image"]), "--goal", "12,3",
+         "--out-dir", str(out), "--json", str(js), *extra]
+    )  # fmt: skip
+    assert rc == 0
+    return json.loads(js.read_text())
+
+
+def test_frame_writes_json_schema_and_pictures(frame: dict[str, Path], tmp_path: Path, capsys) -> None:
+    doc = _run(frame, tmp_path, "--calib", str(frame["calib_yaml"]))
+    assert set(doc) == {"candidates", "selected", "elevation"}
+    assert set(doc["elevation"]) == {"known_fraction"} and 0 < doc["elevation"]["known_fraction"] < 1
+    cands = doc["candidates"]
+    assert len(cands) == 200
+    for c in cands:
+        assert set(c) == {"feasible", "first_collision", "semantic_cost", "goal_cost"}
+        assert (c["first_collision"] is None) == c["feasible"]
+    # The block 5 m ahead stops the straight arcs but not all of them.
+    assert 0 < sum(c["feasible"] for c in cands) < 200
+    sel = doc["selected"]
+    assert sel is not None and cands[sel]["feasible"]
+    totals = [c["semantic_cost"] + c["goal_cost"] for c in cands]
+    assert totals[sel] == pytest.approx(min(t for t, c in zip(totals, cands, strict=True) if c["feasible"]))
+    out = capsys.readouterr().out
+    assert "FLAT" in out and "no segmentation model" in out and "dropped 5 NaN/Inf" in out
+    for name in ("overlay.png", "elevation.png"):
+        img = cv2.imread(str(tmp_path / name))
+        assert img is not None and img.std() > 10
+    assert cv2.imread(str(tmp_path / "overlay.png")).shape == (480, 640, 3)
+
+
+def test_kitti_calib_matches_yaml(frame: dict[str, Path], tmp_path: Path) -> None:
+    a = _run(frame, tmp_path / "a", "--calib", str(frame["calib_yaml"]))
+    b = _run(frame, tmp_path / "b", "--calib", str(frame["calib_txt"]))
+    assert a == b
+
+
+def test_cost_image_changes_the_choice(frame: dict[str, Path], tmp_path: Path) -> None:
+    flat = _run(frame, tmp_path / "flat", "--calib", str(frame["calib_yaml"]))
+    # Grass (cost 2) right of column 380, where the flat map's choice runs: it now goes left.
+    cost = np.zeros((480, 640), np.float32)
+    cost[:, 380:] = 2.0
+    np.save(tmp_path / "cost.npy", cost)
+    doc = _run(
+        frame,
+        tmp_path / "cost",
+        "--calib",
+        str(frame["calib_yaml"]),
+        "--cost-image",
+        str(tmp_path / "cost.npy"),
+    )
+    assert doc["selected"] != flat["selected"]
+    assert [c["feasible"] for c in doc["candidates"]] == [c["feasible"] for c in flat["candidates"]]
+
+
+def test_bad_inputs_exit_2(frame: dict[str, Path], tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "bad.bin"
+    np.zeros(7, np.float32).tofile(bad)
+    rc = main(["frame", "--cloud", str(bad), "--image", str(frame["image"]), "--out-dir", str(tmp_path)])
+    assert rc == 2 and "multiple of 4" in capsys.readouterr().err
+    rc = main(["frame", "--cloud", str(frame["cloud"]), "--image", str(frame["image"]), "--goal", "1"])
+    assert rc == 2 and "--goal" in capsys.readouterr().err
+    npy = tmp_path / "flat.npy"
+    np.save(npy, np.zeros((10, 2), np.float32))
+    with pytest.raises(ValueError, match=r"expected shape \(N, >=3\), got \(10, 2\)"):
+        load_cloud(npy)
+
+
+def test_checkpoint_hook_reports_missing_file(frame: dict[str, Path], tmp_path: Path) -> None:
+    rc_or_exc: object
+    try:
+        rc_or_exc = main(
+            ["frame", "--cloud", str(frame["cloud"]), "--image", str(frame["image"]),
+             "--checkpoint", str(tmp_path / "nope"), "--out-dir", str(tmp_path)]
+        )  # fmt: skip
+    except (FileNotFoundError, ValueError) as exc:  # the model package's own clear error
+        rc_or_exc = exc
+    assert rc_or_exc != 0
+
+
+def test_pcd_ascii_and_binary(tmp_path: Path) -> None:
+    pts = np.array([[1.0, 2.0, 3.0, 0.5], [4.0, 5.0, 6.0, 0.25]], np.float32)
+    head = "VERSION .7\nFIELDS x y z intensity\nSIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 1\nWIDTH 2\nHEIGHT 1\nPOINTS 2\n"
+    (tmp_path / "a.pcd").write_text(
+        head + "DATA ascii\n" + "\n".join(" ".join(map(str, r)) for r in pts) + "\n"
+    )
+    (tmp_path / "b.pcd").write_bytes((head + "DATA binary\n").encode() + pts.tobytes())
+    np.testing.assert_allclose(read_pcd(tmp_path / "a.pcd"), pts)
+    np.testing.assert_allclose(load_cloud(tmp_path / "b.pcd"), pts)
+
+
+def test_parse_pose() -> None:
+    T = parse_pose("1,2,3,0,0,90")
+    np.testing.assert_allclose(T @ [1.0, 0.0, 0.0, 1.0], [1.0, 3.0, 3.0, 1.0], atol=1e-12)
+    assert BLOCK_X[0] > 0
