@@ -1,0 +1,43 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from semnav.data.voxel import voxel_indices, voxelise
+
+
+def test_exactly_n_points_one_per_voxel() -> None:
+    rng = np.random.default_rng(0)
+    pts = np.concatenate([rng.uniform(0, 10, (20000, 3)), rng.random((20000, 1))], axis=1).astype(np.float32)
+    out, idx = voxelise(pts, 0.5, 2560, rng)
+    assert out.shape == (2560, 4) and out.dtype == np.float32
+    assert len(np.unique(idx)) == 2560  # 8000 voxels > 2560: no duplicates
+    keys = np.floor(out[:, :3] / 0.5).astype(int)
+    assert len(np.unique(keys, axis=0)) == 2560  # one point per voxel
+    np.testing.assert_array_equal(out, pts[idx])
+
+
+def test_pads_sparse_clouds_and_drops_bad_points() -> None:
+    rng = np.random.default_rng(1)
+    pts = np.array(
+        [[0, 0, 0, 1], [0.01, 0, 0, 1], [5, 5, 0, 1], [np.nan, 0, 0, 1], [100, 0, 0, 1]], dtype=np.float32
+    )
+    idx, n_vox = voxel_indices(pts, 0.15, 16, rng, max_range_m=20.0)
+    assert n_vox == 2 and idx.shape == (16,)
+    assert set(idx.tolist()) <= {0, 1, 2}
+    assert 2 in idx
+
+
+def test_empty_cloud_gives_zeros() -> None:
+    rng = np.random.default_rng(2)
+    out, idx = voxelise(np.zeros((0, 4), np.float32), 0.15, 8, rng)
+    assert out.shape == (8, 4) and not out.any() and (idx == -1).all()
+    with pytest.raises(ValueError, match=r"expected shape \(N, >=3\)"):
+        voxelise(np.zeros((5, 2)), 0.15, 8, rng)
+
+
+def test_seeded() -> None:
+    pts = np.random.default_rng(3).uniform(0, 5, (5000, 4))
+    a = voxel_indices(pts, 0.2, 500, np.random.default_rng(9))[0]
+    b = voxel_indices(pts, 0.2, 500, np.random.default_rng(9))[0]
+    np.testing.assert_array_equal(a, b)
