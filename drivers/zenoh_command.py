@@ -54,26 +54,28 @@ class ZenohCommandSink(CommandSink):
                 return
             self._put(payload)
 
-    def _put(self, payload: bytes) -> None:
+    def _put(self, payload: bytes) -> bool:
         try:
             self._pub.put(payload)
-            self.sent += 1
         except Exception as exc:
             self.errors += 1
             if self.errors == 1:
                 self._log.error("cmd_vel put failed", error=str(exc))
+            return False
+        self.sent += 1
+        return True
 
     def close(self) -> None:
         with self._lock:
             if self._closed:
                 return
-            self._put(self._zero)
+            zero_sent = self._put(self._zero)
             self._closed = True
             try:
                 self._pub.undeclare()
             except Exception as exc:
                 self._log.debug("undeclare failed", error=str(exc))
-        self._log.info("command sink closed with a zero command", sent=self.sent, refused=self.refused)
+        self._log.info("command sink closed", zero_sent=zero_sent, sent=self.sent, refused=self.refused)
 
     def stats(self) -> dict:
         return {"sent": self.sent, "refused": self.refused, "errors": self.errors}

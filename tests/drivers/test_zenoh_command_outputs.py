@@ -1,0 +1,143 @@
+"""ZenohCommandSink (Twist on cmd_vel, real-time + express, zero on close) and ZenohOutputSink."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+import numpy as np
+import zenoh
+
+from drivers import ros_codec as rc
+from drivers.zenoh_command import ZenohCommandSink
+from drivers.zenoh_outputs import ZenohOutputSink
+from drivers.zenoh_session import open_session, sample_schema
+from semnav.config.schema import ZenohConfig, ZenohKeys
+from semnav.messages import VelocityCommand
+from tests.drivers.conftest import FAST_OPEN
+
+
+class Collector:
+    def __init__(self, session, key: str):
+        self.samples: list = []
+        self._lock = threading.Lock()
+        self.sub = session.declare_subscriber(key, self._on)
+
+    def _on(self, sample) -> None:
+        with self._lock:
+            self.samples.append(
+                {
+                    "data": sample.payload.to_bytes(),
+                    "priority": sample.priority,
+                    "express": sample.express,
+                    "congestion": sample.congestion_control,
+                    "schema": sample_schema(sample),
+                    "encoding": str(sample.encoding),
+                    "attachment": sample.attachment.to_bytes() if sample.attachment is not None else None,
+                }
+            )
+
+    def wait(self, n: int, timeout_s: float = 5.0) -> list:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and len(self.samples) < n:
+            time.sleep(0.01)
+        return list(self.samples)
+
+
+def _wait_matched(pub, timeout_s: float = 5.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not pub.matching_status.matching:
+        assert time.monotonic() < deadline, "no subscriber matched"
+        time.sleep(0.01)
+
+
+def test_cmd_vel_twist_real_time_express_and_zero_on_close(session_pair):
+    robot, runtime, _ = session_pair
+    cfg = ZenohConfig(keys=ZenohKeys(namespace="panther"))
+    col = Collector(robot, "panther/cmd_vel")
+    sink = ZenohCommandSink(runtime, cfg)
+    assert sink.key == "panther/cmd_vel"
+    _wait_matched(sink._pub)
+    sink.send(VelocityCommand(0.8, -0.2))
+    sink.send(VelocityCommand(float("nan"), 0.1))  # never leaves: a zero goes instead
+    sink.send(VelocityCommand(0.5, float("inf")))
+    sink.close()
+    sink.close()  # idempotent: no second zero
+    sink.send(VelocityCommand(1.0, 0.0))  # after close: dropped
+    samples = col.wait(4)
+    time.sleep(0.1)
+    samples = list(col.samples)
+    cmds = [rc.decode_twist(s["data"]) for s in samples]
+    assert [(c.v_mps, c.w_radps) for c in cmds] == [(0.8, -0.2), (0.0, 0.0), (0.0, 0.0), (0.0, 0.0)]
+    assert all(s["priority"] == zenoh.Priority.REAL_TIME and s["express"] for s in samples)
+    assert all(s["schema"] == rc.TWIST for s in samples)
+    assert sink.stats() == {"sent": 4, "refused": 2, "errors": 0}
+
+
+def test_outputs_plan_candidates_cost_image(session_pair):
+    tool, runtime, _ = session_pair
+    cfg = ZenohConfig()
+    sink = ZenohOutputSink(runtime, cfg)
+    cols = {name: Collector(tool, k) for name, k in sink.keys.items()}
+    for pub in sink._pubs.values():
+        _wait_matched(pub)
+    wp = np.cumsum(np.ones((12, 2)), axis=0)
+    sink.publish_plan(wp, 3.5)
+    k, t = 200, 12
+    rng = np.random.default_rng(3)
+    trajs = rng.normal(size=(k, t, 2)).astype(np.float32)
+    feasible = rng.random(k) > 0.3
+    costs = np.where(feasible, rng.random(k), np.inf).astype(np.float32)
+    sink.publish_candidates(trajs, feasible, costs, int(np.argmin(costs)), 3.5)
+    cost = rng.random((48, 64)).astype(np.float32) * 4.0
+    sink.publish_cost_image(cost, 4.0, 3.5)
+    # malformed: refused and counted, nothing sent
+    sink.publish_plan(np.zeros((12, 3)), 4.0)
+    sink.publish_plan(np.full((12, 2), np.nan), 4.0)
+    sink.publish_candidates(trajs, feasible[:-1], costs, 0, 4.0)
+    sink.publish_cost_image(cost, 0.0, 4.0)
+
+    plan = cols["plan"].wait(1)
+    cand = cols["candidates"].wait(1)
+    img = cols["cost_image"].wait(1)
+    time.sleep(0.1)
+    assert (
+        len(cols["plan"].samples) == len(cols["candidates"].samples) == len(cols["cost_image"].samples) == 1
+    )
+
+    out_wp, stamp = rc.decode_path(plan[0]["data"])
+    np.testing.assert_array_equal(out_wp, wp)
+    assert stamp == 3.5 and plan[0]["schema"] == rc.PATH
+
+    out_trajs, out_feas, out_costs, sel, _ = rc.decode_candidates(cand[0]["data"])
+    np.testing.assert_array_equal(out_trajs, trajs)
+    np.testing.assert_array_equal(out_feas, feasible)
+    np.testing.assert_array_equal(out_costs, costs)
+    assert sel == int(np.argmin(costs)) and cand[0]["schema"] == rc.CANDIDATES_SCHEMA
+
+    max_cost = json.loads(img[0]["attachment"])["max_cost"]
+    assert max_cost == 4.0
+    back = rc.decode_cost_image(img[0]["data"], max_cost)
+    np.testing.assert_allclose(back, cost, atol=4.0 / 255)
+    assert all(s["priority"] == zenoh.Priority.DATA_LOW for s in plan + cand + img)
+
+    stats = sink.stats()
+    assert stats["published"] == {"plan": 1, "candidates": 1, "cost_image": 1}
+    assert stats["refused"] == {
+        "plan": {"shape": 1, "nan": 1},
+        "candidates": {"shape": 1},
+        "cost_image": {"shape": 1},
+    }
+    sink.close()
+    sink.publish_plan(wp, 5.0)  # after close: nothing
+    assert sink.stats()["published"]["plan"] == 1
+
+
+def test_command_sink_survives_a_closed_session(zcfg):
+    session = open_session(zcfg, listen=[], connect=[], multicast_scouting=False, extra=FAST_OPEN)
+    sink = ZenohCommandSink(session, zcfg)
+    session.close()
+    sink.send(VelocityCommand(0.1, 0.0))  # must not raise
+    sink.close()  # nor the zero on close
+    assert sink.stats() == {"sent": 0, "refused": 0, "errors": 2}
