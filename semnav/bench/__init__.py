@@ -19,6 +19,7 @@ from semnav.config import RootConfig
 # Dotted module names, imported lazily; each exposes CASES.
 CASE_MODULES: list[str] = [
     "semnav.bench.cases_models",
+    "semnav.bench.cases_clipseg",
 ]
 
 

@@ -19,6 +19,7 @@ COMMAND_MODULES: list[str] = [
     "recording",
     "train",
     "evaluate",
+    "models",
     "frame",
 ]
 

@@ -44,7 +44,12 @@ if TYPE_CHECKING:
 
     from semnav.config.schema import ClipSegConfig, SegmentationConfig
 
-log = get_logger("perception.clipseg")
+
+def _log() -> Any:
+    """The module's logger, bound at call time (a module-level bound logger would keep the
+    logging config of import time)."""
+    return get_logger("perception.clipseg")
+
 
 DEFAULT_MODEL = "CIDAS/clipseg-rd64-refined"
 # The rd64-refined preprocessor: ViTImageProcessor, 352 x 352, bilinear, ImageNet mean and std.
@@ -162,7 +167,7 @@ def resolve_model_dir(
     except (LocalEntryNotFoundError, FileNotFoundError, OSError, ValueError):
         cached_note = f"no snapshot of {model} in the cache"
     if allow_download and not offline:
-        log.info("downloading CLIPSeg weights", model=model, cache_dir=str(cache))
+        _log().info("downloading CLIPSeg weights", model=model, cache_dir=str(cache))
         d = Path(snapshot_download(model, cache_dir=str(cache), allow_patterns=list(FETCH_PATTERNS)))
         if model_dir_problems(d):  # the repository has only .bin weights
             d = Path(snapshot_download(model, cache_dir=str(cache), allow_patterns=["*.bin"]))
@@ -247,12 +252,12 @@ def select_dtype(precision: Precision, device: str) -> torch.dtype:
         return torch.float16
     # CPU: fp16 has no fast kernels; bf16 only with AMX / AVX-512-BF16.
     if precision == "fp16":
-        log.warning("fp16 is slow on CPU; using fp32", requested=precision)
+        _log().warning("fp16 is slow on CPU; using fp32", requested=precision)
         return torch.float32
     if cpu_bf16_supported():
         return torch.bfloat16
     if precision == "bf16":
-        log.warning("this CPU has no native bf16 (AMX / AVX-512-BF16); using fp32", requested=precision)
+        _log().warning("this CPU has no native bf16 (AMX / AVX-512-BF16); using fp32", requested=precision)
     return torch.float32
 
 
@@ -450,6 +455,9 @@ class Agreement:
     per_image: tuple[float, ...]  # argmax agreement per image
     max_abs_logit_diff: float
     precision: str
+    # Median gap between the reference's best and second-best logit per pixel: how decisive the
+    # model is. Where it is comparable to max_abs_logit_diff, rounding can flip the argmax.
+    ref_margin_p50: float = float("nan")
 
     @property
     def mean(self) -> float:
@@ -472,14 +480,18 @@ def fast_vs_standard(
         prompts: the prompt strings.
     """
     cond = engine.embed_prompts(tuple(prompts))
-    fr, diff = [], 0.0
+    fr, diff, margins = [], 0.0, []
     for img in images:
         px = engine.preprocess(check_rgb(img))
         fast = engine.logits(px, cond)
         ref = standard_logits(reference_model, engine.tokenizer, px, prompts).to(fast.device)
         fr.append(argmax_agreement(fast, ref))
         diff = max(diff, float((fast - ref).abs().max()))
-    return Agreement(tuple(fr), diff, engine.precision_name)
+        if ref.shape[0] > 1:
+            top2 = ref.topk(2, dim=0).values  # (2, S, S)
+            margins.append(float((top2[0] - top2[1]).median()))
+    margin = float(np.median(margins)) if margins else float("nan")
+    return Agreement(tuple(fr), diff, engine.precision_name, margin)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -574,7 +586,7 @@ def load_clipseg_segmenter(cfg: SegmentationConfig) -> ClipSegSegmenter:
     seg = ClipSegSegmenter(
         engine, cfg.classes, cfg.prompt_template, cfg.clipseg.output_size_px, cfg.clipseg.model
     )
-    log.info(
+    _log().info(
         "clipseg loaded",
         model=cfg.clipseg.model,
         path=str(d),

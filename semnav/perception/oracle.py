@@ -35,7 +35,12 @@ from semnav.perception.segmenter import Segmenter, SegResult, check_rgb
 if TYPE_CHECKING:
     from semnav.config.schema import OracleConfig, SegmentationConfig
 
-log = get_logger("perception.oracle")
+
+def _log() -> Any:
+    """The module's logger, bound at call time (a module-level bound logger would keep the
+    logging config of import time)."""
+    return get_logger("perception.oracle")
+
 
 ORACLE_NAME = "oracle (ground truth + noise)"
 
@@ -129,7 +134,7 @@ class OracleSegmenter(Segmenter):
         self.rng = np.random.default_rng(noise.seed)
         self.last_noise = OracleNoise()
         self._lut_for: tuple[int, NDArray[np.int64]] | None = None  # (prompt version, lut)
-        log.warning(
+        _log().warning(
             "segmentation backend is the ORACLE: simulator ground truth + noise, simulation only",
             backend=ORACLE_NAME,
             pixel_flip_prob=noise.pixel_flip_prob,
@@ -169,7 +174,9 @@ class OracleSegmenter(Segmenter):
             self.noise.unmapped_class,
         )
         if unmapped:
-            log.info("oracle: sim classes with no prompt class", classes=list(unmapped), read_as="fallback")
+            _log().info(
+                "oracle: sim classes with no prompt class", classes=list(unmapped), read_as="fallback"
+            )
         self._lut_for = (ps.version, lut)
         return lut
 

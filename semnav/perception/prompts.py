@@ -189,6 +189,7 @@ class PromptBank:
         if isinstance(result, list):
             raise PromptError(result)
         self._current: PromptSet = result[0]
+        self._version = self._current.version
 
     @property
     def current(self) -> PromptSet:
