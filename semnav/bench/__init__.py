@@ -20,6 +20,7 @@ from semnav.config import RootConfig
 CASE_MODULES: list[str] = [
     "semnav.bench.cases_models",
     "semnav.bench.cases_clipseg",
+    "semnav.bench.cases_recording",
 ]
 
 

@@ -204,3 +204,32 @@ def test_invalid_parameters_are_refused(tmp_path: Path) -> None:
         Recorder(tmp_path, chunk_max_s=0)
     with pytest.raises(ValueError, match="compression"):
         Recorder(tmp_path, compression="bz2")  # type: ignore[arg-type]
+
+
+def test_replay_contract_with_the_drivers_codec(tmp_path: Path) -> None:
+    """What the runtime records with drivers.ros_codec decodes back to the same internal messages."""
+    import numpy as np
+
+    from drivers import ros_codec
+    from semnav.messages import Odometry, PointCloud, VelocityCommand
+
+    pts = np.random.default_rng(0).uniform(-5, 5, (2560, 4)).astype(np.float32)  # (N, 4)
+    cloud = PointCloud(points=pts, stamp_s=12.5, frame_id="base")
+    odom = Odometry(x_m=1.0, y_m=-2.0, yaw_rad=0.3, v_mps=0.8, w_radps=0.1, stamp_s=12.5)
+    cmd = VelocityCommand(v_mps=0.5, w_radps=-0.2)
+    plan = np.array([[0.0, 0.0], [1.0, 0.5], [2.0, 1.5]])  # (T, 2)
+    with Recorder(tmp_path) as rec:
+        assert rec.write("ouster/points", ros_codec.POINTCLOUD2, ros_codec.encode_pointcloud2(cloud), T0_NS)
+        assert rec.write("odometry/filtered", ros_codec.ODOMETRY, ros_codec.encode_odometry(odom), T0_NS + 1)
+        assert rec.write("cmd_vel", ros_codec.TWIST, ros_codec.encode_twist(cmd), T0_NS + 2)
+        assert rec.write("semnav/plan", ros_codec.PATH, ros_codec.encode_path(plan, 12.5), T0_NS + 3)
+    got = {m.topic: m for m in read_messages(tmp_path)}
+    assert list(got) == ["/ouster/points", "/odometry/filtered", "/cmd_vel", "/semnav/plan"]
+    back = ros_codec.decode_pointcloud2(
+        got["/ouster/points"].cdr_bytes, schema=got["/ouster/points"].ros_type
+    )
+    np.testing.assert_array_equal(back.points, pts)
+    assert ros_codec.decode_odometry(got["/odometry/filtered"].cdr_bytes).x_m == pytest.approx(1.0)
+    assert ros_codec.decode_twist(got["/cmd_vel"].cdr_bytes, schema=got["/cmd_vel"].ros_type).w_radps == -0.2
+    waypoints, _stamp = ros_codec.decode_path(got["/semnav/plan"].cdr_bytes)
+    np.testing.assert_allclose(waypoints, plan)
