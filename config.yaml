@@ -96,10 +96,12 @@ selection:
   - name: goal
     weight: 1.0
 
-segmentation:
+segmentation:                 # Sec. III-B.2: I_c = C[argmax_i S_i] (Eq. vlm_costmap)
+  # oracle: simulator ground truth + noise (simulation only, named "oracle" in every output);
+  # clipseg: the paper's model; flat: every pixel is the cheapest class (no perception).
   backend: oracle
-  prompt_template: a photo of a {}
-  classes:
+  prompt_template: a photo of a {}   # exactly one {} for the class name
+  classes:                    # name -> cost; changeable at run time (validated, swapped atomically)
   - name: pavement
     cost: 0.0
   - name: grass
@@ -117,17 +119,25 @@ segmentation:
   - name: sky
     cost: 4.0
   clipseg:
-    model: CIDAS/clipseg-rd64-refined
-    cache_dir: null
-    input_size_px: 352
-    output_size_px: 352
-    precision: auto
-    threads: 2
-  oracle:
-    pixel_flip_prob: 0.01
-    blobs_per_frame: 0.5
-    blob_radius_px: 25.0
-    confusion_prob: 0.02
+    model: CIDAS/clipseg-rd64-refined  # hub id (read from the local cache only) or a local directory
+    cache_dir: null           # hub cache; null: HF_HUB_CACHE / HF_HOME / ~/.cache/huggingface/hub
+    allow_download: false     # true: fetch at start-up when not cached (never with HF_HUB_OFFLINE)
+    input_size_px: 352        # square model input [px], a multiple of the patch size (16)
+    output_size_px: 352       # side of the per-class maps S_i [px]; I_c is resized to the camera image
+    precision: auto           # auto: bf16 on AMX / AVX-512-BF16 CPUs, fp16/bf16 on CUDA, else fp32
+    device: auto              # auto: cuda when available
+    threads: 2                # torch intra-op threads
+    channels_last: true       # memory format of the convolutions
+  oracle:                     # noise of the ground-truth segmenter (seeded)
+    pixel_flip_prob: 0.01     # per pixel, read as a random other class
+    blobs_per_frame: 0.5      # Poisson mean of misclassified elliptic blobs (a shadow read as an obstacle)
+    blob_radius_px: 25.0      # typical blob semi-axis [px]
+    blob_classes: []          # classes a blob is read as; []: any
+    confusion_prob: 0.02      # per class and frame: its whole region read as another class
+    seed: 0
+    map_stride_px: 4          # probs are (C, H / stride, W / stride)
+    aliases: {}               # sim class -> prompt class, overriding the sim table's mapping
+    unmapped_class: null      # for sim classes with no prompt class; null: the costliest class
 
 model:
   n_clouds: 3
