@@ -36,6 +36,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--max-samples", type=int, default=None, help="evaluate only the first N data samples")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--device", default="cpu", choices=["auto", "cpu", "cuda"])
+    q.add_argument(
+        "--png", type=Path, default=None, help="draw the K candidates of one sample over its elevation map"
+    )
+    q.add_argument("--png-sample", type=int, default=0, help="which sample --png draws")
     add_config_args(q)
     q.set_defaults(func=_run)
 
@@ -110,6 +114,20 @@ def evaluate_generator(
         "seg_ok_frac": mean(acc["seg_ok"]),
         "seconds_per_sample": elapsed / max(1, n),
     }
+
+
+def draw_sample(generator: Any, cfg: Any, data: Path, index: int, png: Path, seed: int) -> None:
+    """200 candidates of one sample over the elevation map built from its 3 clouds."""
+    from semnav.data.format import SampleDataset
+    from semnav.selection.elevation import build_elevation_map
+    from semnav.train.figures import draw_candidates, save_png
+
+    s = SampleDataset(data)[index]
+    cand = generator(s["clouds"], s["states"], s["goal_polar"], seed=seed + index)
+    emap = build_elevation_map(s["clouds"].reshape(-1, 4), cfg.elevation, cfg.robot.height_m)
+    fut = s["futures"][s["future_mask"].astype(bool)]
+    img = draw_candidates(emap.height_m, emap.origin_m, emap.resolution_m, cand, fut, title=Path(data).name)
+    save_png(png, img)
 
 
 def _run(args: argparse.Namespace) -> int:

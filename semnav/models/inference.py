@@ -223,6 +223,13 @@ def load_generator(cfg: object, device: str | None = None) -> NavaeGenerator:
 
     gen_cfg = cfg.generator  # type: ignore[attr-defined]
     path = Path(gen_cfg.checkpoint)
+    if not path.is_absolute() and not path.exists():
+        # relative to the repository / installed package root, not only the working directory
+        import semnav
+
+        alt = Path(semnav.__file__).resolve().parent.parent / path
+        if alt.exists():
+            path = alt
     stored = read_config(path)
     expected = NavaeConfig.from_model_config(
         cfg.model,  # type: ignore[attr-defined]

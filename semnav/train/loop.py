@@ -102,7 +102,7 @@ def run_epochs(
                 sums[k] = sums.get(k, 0.0) + v
             if hasattr(bar, "set_postfix"):
                 shown = logs["total"] if "total" in logs else float(loss.detach())
-                bar.set_postfix(loss=f"{shown:.3f}")
+                bar.set_postfix(loss=f"{shown:.3f}", refresh=False)
         train = reduce_mean({f"train_{k}": v / max(1, len(batches)) for k, v in sums.items()}, info)
         lr = sched.get_last_lr()[0]
         sched.step()
