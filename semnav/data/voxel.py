@@ -37,13 +37,18 @@ def voxel_indices(
     valid = np.flatnonzero(ok)
     if valid.size == 0:
         return np.full(n_points, -1, dtype=np.int64), 0
-    perm = valid[rng.permutation(valid.size)]  # random representative per voxel
-    q = np.floor(xyz[perm] / voxel_m).astype(np.int64)
+    q = np.floor(xyz[valid] / voxel_m).astype(np.int64)
     q -= q.min(axis=0)
     dims = q.max(axis=0) + 1
     keys = (q[:, 0] * dims[1] + q[:, 1]) * dims[2] + q[:, 2]
-    _, first = np.unique(keys, return_index=True)
-    reps = perm[first]  # (V,) one point index per voxel
+    # Random representative per voxel: sort by (voxel, random tie-break), keep each run's first.
+    if int(dims.prod()) < (1 << 42):  # one int64 sort on (voxel key, 20-bit random tie)
+        order = np.argsort((keys << 20) | rng.integers(0, 1 << 20, keys.size))
+    else:
+        order = np.lexsort((rng.random(keys.size), keys))
+    ks = keys[order]
+    first = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+    reps = valid[order[first]]  # (V,) one point index per voxel
     n_vox = int(reps.size)
     if n_vox >= n_points:
         chosen = reps[rng.choice(n_vox, size=n_points, replace=False)]

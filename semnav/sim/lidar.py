@@ -82,6 +82,7 @@ class LidarSim:
         self._search = RowSearch(
             np.broadcast_to(np.arange(lidar.columns)[:, None], self.slope.shape), self.slope, lidar.columns
         )
+        self._sec = np.sqrt(1.0 + self.slope**2)  # (C, B) 3-D range / horizontal range
         self._cos_az = np.cos(self.col_az)
         self._sin_az = np.sin(self.col_az)
 
@@ -187,35 +188,36 @@ class LidarSim:
         rng: np.random.Generator | None,
     ) -> LidarScan:
         cfg = self.cfg
-        m = self.slope
-        sec = np.sqrt(1.0 + m * m)
-        rng3 = r_h * sec  # (C, B) 3-D range
-        keep = hit & (rng3 >= cfg.min_range_m) & (rng3 <= self.max_range_m)
-        if rng is not None:
-            if cfg.dropout > 0:
-                keep &= rng.random(keep.shape) >= cfg.dropout
-            if cfg.range_noise_m > 0:
-                rng3 = rng3 + rng.normal(0.0, cfg.range_noise_m, rng3.shape)
-                r_h = rng3 / sec
-        col, beam = np.nonzero(keep)
-        rh = r_h[col, beam]
-        x = self.origin_base[0] + rh * np.cos(self.col_az[col])
-        y = self.origin_base[1] + rh * np.sin(self.col_az[col])
-        z = z_sensor_base + rh * m[col, beam]
-        c = cls[col, beam]
+        sec_all = self._sec
+        keep = hit & (r_h * sec_all >= cfg.min_range_m) & (r_h * sec_all <= self.max_range_m)
+        flat = np.flatnonzero(keep)  # (N,) ray index = col * B + beam
+        if rng is not None and cfg.dropout > 0:
+            flat = flat[rng.random(flat.size) >= cfg.dropout]
+        col, beam = np.divmod(flat, self.slope.shape[1])
+        sec = sec_all.ravel()[flat]
+        rng3 = r_h.ravel()[flat] * sec  # (N,) 3-D range
+        if rng is not None and cfg.range_noise_m > 0:
+            rng3 = rng3 + rng.normal(0.0, cfg.range_noise_m, rng3.shape)
+        rh = rng3 / sec
+        mm = self.slope.ravel()[flat]
+        x = self.origin_base[0] + rh * self._cos_az[col]
+        y = self.origin_base[1] + rh * self._sin_az[col]
+        z = z_sensor_base + rh * mm
+        c = cls.ravel()[flat]
         # Intensity: reflectivity x incidence x a gentle range fall-off.
-        mm = m[col, beam]
-        cos_inc = np.where(vertical[col, beam], 1.0 / sec[col, beam], np.abs(mm) / sec[col, beam])
+        cos_inc = np.where(vertical.ravel()[flat], 1.0, np.abs(mm)) / sec
         inten = self.table.reflectivity[c] * (0.35 + 0.65 * cos_inc) * (1.0 - 0.4 * rh / self.max_range_m)
         if rng is not None:
             inten = inten + rng.normal(0.0, 0.02, inten.shape)
-        pts = np.stack([x, y, z, np.clip(inten, 0.0, 1.0)], axis=1).astype(np.float32)
+        pts = np.empty((flat.size, 4), dtype=np.float32)
+        pts[:, 0], pts[:, 1], pts[:, 2] = x, y, z
+        pts[:, 3] = np.clip(inten, 0.0, 1.0)
         return LidarScan(
             points=pts,
             classes=c.astype(np.uint8),
             ring=beam.astype(np.uint16),
             column=col.astype(np.uint16),
-            range_m=rng3[col, beam].astype(np.float32),
+            range_m=rng3.astype(np.float32),
         )
 
 

@@ -101,3 +101,14 @@ def test_bad_shapes_name_expected_and_actual() -> None:
         CameraModel(np.eye(3), np.zeros(5), np.diag([1.0, 1.0, 2.0, 1.0]), 10, 10)
     with pytest.raises(ValueError, match=r"uv: expected shape \(N, 2\)"):
         cam.pixel_rays(np.zeros((3,)))
+
+
+def test_distortion_matches_opencv_project_points() -> None:
+    import cv2
+
+    cam = _cam((-0.28, 0.07, 0.001, -0.0005, 0.01))
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-0.8, 0.8, (500, 2))
+    obj = np.column_stack([xy, np.ones(len(xy))]).reshape(-1, 1, 3)
+    ref, _ = cv2.projectPoints(obj, np.zeros(3), np.zeros(3), cam.K, cam.distortion)
+    np.testing.assert_allclose(cam.distort_normalised(xy), ref.reshape(-1, 2), atol=1e-8)
