@@ -20,6 +20,8 @@ from semnav.config import RootConfig
 CASE_MODULES: list[str] = [
     "semnav.bench.cases_models",
     "semnav.bench.cases_clipseg",
+    "semnav.bench.cases_selection",
+    "semnav.bench.cases_sim",
     "semnav.bench.cases_recording",
 ]
 
