@@ -341,6 +341,7 @@ def decode_image(
 def encode_image(img: CameraImage, *, encoding: str = "rgb8", pad_bytes: int = 0) -> bytes:
     """(H, W, 3) RGB -> sensor_msgs/Image in `encoding` (rgb8, bgr8, mono8); `pad_bytes` per row."""
     rgb = np.asarray(img.rgb, dtype=np.uint8)
+    pixels: np.ndarray
     if encoding == "rgb8":
         pixels = rgb
     elif encoding == "bgr8":

@@ -40,7 +40,8 @@ from semnav.log import get_logger
 from semnav.messages import GoalPose, GpsGoal, MessageError, validate_goal, validate_gps_goal
 
 StatusFn = Callable[[], dict]  # any thread: a snapshot
-GetPromptsFn = Callable[[], list[dict]]  # any thread: [{"name": str, "cost": float}, ...]
+# any thread: [{"name": str, "cost": float}, ...], or a dict holding "classes" (and e.g. "template")
+GetPromptsFn = Callable[[], "list[dict] | dict"]
 SetPromptsFn = Callable[[list[dict]], "list[str] | Awaitable[list[str]]"]  # on the loop: errors, [] = ok
 GetGoalFn = Callable[[], "dict | None"]  # any thread
 SetGoalFn = Callable[[GoalPose | GpsGoal], "list[str] | Awaitable[list[str]]"]  # on the loop: errors
@@ -290,10 +291,14 @@ class ZenohControl:
     def _handle_status(self, query: Any) -> None:
         self._finish(query, "status", ok=self._status_fn())
 
+    def _prompts(self) -> dict:
+        current = self._get_prompts()
+        return dict(current) if isinstance(current, dict) else {"classes": current}
+
     def _handle_prompts(self, query: Any) -> None:
         payload = self._payload(query)
         if payload is None:
-            self._finish(query, "prompts", ok={"classes": self._get_prompts()})
+            self._finish(query, "prompts", ok=self._prompts())
             return
         classes, errors = parse_prompts_request(payload)
         if not errors:
@@ -302,7 +307,7 @@ class ZenohControl:
             self._refuse(query, errors, "prompts")
             return
         self._log.info("prompts set", classes=classes)
-        self._finish(query, "prompts", ok={"ok": True, "classes": self._get_prompts()})
+        self._finish(query, "prompts", ok={"ok": True, **self._prompts()})
 
     def _handle_goal(self, query: Any) -> None:
         payload = self._payload(query)

@@ -130,7 +130,9 @@ class RealtimeScheduler:
             try:
                 await asyncio.wait_for(_call(hook), max(0.05, deadline - self.clock.now()))
             except Exception as exc:
-                self.log.error("shutdown hook failed", hook=getattr(hook, "__name__", repr(hook)), error=repr(exc))
+                self.log.error(
+                    "shutdown hook failed", hook=getattr(hook, "__name__", repr(hook)), error=repr(exc)
+                )
         if self._executor is not None:
             # Do not wait for a compute still running in a worker thread: its result is discarded.
             self._executor.shutdown(wait=False, cancel_futures=True)

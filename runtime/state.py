@@ -7,7 +7,7 @@ its own inputs) and the plan from `safety.plan_timeout_s`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,8 +35,10 @@ def make_board(cfg: RootConfig, clock: Clock) -> SlotBoard:
     b.add("observation", max(2.0 / r.tasks.observation_hz, r.inputs.lidar.timeout_s))
     b.add("elevation", max(2.0 / r.tasks.observation_hz, r.inputs.lidar.timeout_s))
     b.add("cost_image", max(2.0 / r.tasks.segmentation_hz, r.inputs.camera.timeout_s))
-    b.add("candidates", 2.0 / r.tasks.generator_hz)
-    b.add("plan", cfg.safety.plan_timeout_s)
+    # The generator writes candidates at every step; "no new plan for too long" (RELIABILITY #2)
+    # is this slot going stale, whatever the re-evaluation does to the plan in between.
+    b.add("candidates", cfg.safety.plan_timeout_s)
+    b.add("plan", None)  # semnav.selection.switching.ExecutingPlan
     b.add("recovery", None)
     b.add("command", None)
     b.add("goal_state", None)
@@ -86,16 +88,8 @@ class CandidateSet:
     pose: Pose2D
     stamp: float
     cost_image_seq: int
-
-
-@dataclass(frozen=True)
-class Plan:
-    id: int
-    waypoints_odom: NDArray[np.float64]  # (T, 2)
-    cost: float  # J at the time it was last (re-)evaluated
-    created: float
-    source: str  # "generator" | "reevaluation"
-    frozen_terms: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))  # per-waypoint cost terms
+    source: str = ""  # "navae" | "arcs"
+    trajs_base: NDArray[np.float64] | None = None  # (K, T, 2) in the base frame of `pose`
 
 
 @dataclass(frozen=True)

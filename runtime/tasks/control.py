@@ -15,7 +15,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from runtime.slots import SlotBoard
-from runtime.state import ElevationState, Plan, RecoveryRequest
+from runtime.state import ElevationState, RecoveryRequest
 from runtime.task import Task
 from semnav.config.schema import RootConfig
 from semnav.control.dwa import DWAPlanner, LocalCommand
@@ -88,12 +88,16 @@ class ControlTask(Task):
                 cmd = self._recovery(rec_slot.value, odom)
             elif plan_slot is not None:
                 self.mode = "follow"
-                plan: Plan = plan_slot.value
-                plan_stale = not self.board["plan"].fresh(now)
+                plan = plan_slot.value  # semnav.selection.switching.ExecutingPlan
+                plan_stale = not self.board["candidates"].fresh(now)
                 path = np.vstack([[pose.x_m, pose.y_m], plan.waypoints_odom])
-                target_odom = lookahead_point(path, np.array([pose.x_m, pose.y_m]), self.cfg.planner.lookahead_m)
+                target_odom = lookahead_point(
+                    path, np.array([pose.x_m, pose.y_m]), self.cfg.planner.lookahead_m
+                )
                 target = pose.to_base(target_odom)
-                cmd = self.local.plan(pose, odom.v_mps, odom.w_radps, target, elev.obstacles if elev else None)
+                cmd = self.local.plan(
+                    pose, odom.v_mps, odom.w_radps, target, elev.obstacles if elev else None
+                )
             else:
                 self.mode, hold = "hold", "no plan yet"
             if elev is not None and self.mode != "recovery":
@@ -136,4 +140,9 @@ class ControlTask(Task):
         return self.mode == "recovery"
 
     def status(self) -> dict[str, Any]:
-        return {"mode": self.mode, "commands": self.commands, "stop_reason": self.gate.active_reason, "stops": dict(self.gate.stops)}
+        return {
+            "mode": self.mode,
+            "commands": self.commands,
+            "stop_reason": self.gate.active_reason,
+            "stops": dict(self.gate.stops),
+        }

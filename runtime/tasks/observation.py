@@ -22,7 +22,7 @@ from runtime.state import ElevationState, GoalState, Observation
 from runtime.task import Task
 from semnav.config.schema import RootConfig
 from semnav.control.obstacles import obstacle_map_from_heights
-from semnav.data.voxel import voxelize
+from semnav.data.voxel import voxelise
 from semnav.geometry import Pose2D, enu_from_latlon, goal_polar, planar_to_matrix4, transform_points3
 from semnav.messages import GpsFix, GpsGoal, Odometry, PointCloud
 from semnav.selection.elevation import build_elevation_map
@@ -74,14 +74,18 @@ class ObservationTask(Task):
         pts = pts[finite]
         if len(pts) == 0:
             self.empty_clouds += 1
-        vox = voxelize(pts, self.cfg.model.voxel_m, self.cfg.model.n_points, self.rng)
+        vox, _ = voxelise(pts, self.cfg.model.voxel_m, self.cfg.model.n_points, self.rng)
         self.clouds.append((vox, pose))
 
     def _goal_odom(self, pose: Pose2D) -> tuple[float, float] | None:
         goal = self.board["goal"].value
         gps_goal: GpsGoal | None = self.board["gps_goal"].value
         fix: GpsFix | None = self.board["gps"].value
-        if gps_goal is not None and fix is not None and (goal is None or self.board["gps_goal"].latest().stamp > self.board["goal"].latest().stamp):  # type: ignore[union-attr]
+        if (
+            gps_goal is not None
+            and fix is not None
+            and (goal is None or self.board["gps_goal"].latest().stamp > self.board["goal"].latest().stamp)
+        ):  # type: ignore[union-attr]
             e, n = enu_from_latlon(gps_goal.lat_deg, gps_goal.lon_deg, fix.lat_deg, fix.lon_deg)
             return pose.x_m + e, pose.y_m + n
         if goal is None:
@@ -147,4 +151,8 @@ class ObservationTask(Task):
             self.board["goal_state"].write(GoalState(reached, dist))
 
     def status(self) -> dict[str, Any]:
-        return {"clouds": len(self.clouds), "empty_clouds": self.empty_clouds, "goal_reached": self.goal_reached}
+        return {
+            "clouds": len(self.clouds),
+            "empty_clouds": self.empty_clouds,
+            "goal_reached": self.goal_reached,
+        }

@@ -55,13 +55,19 @@ class DiffDrive:
         return RobotState(x, y, yaw, v, w)
 
 
-def integrate_arc(x: float, y: float, yaw: float, v: float, w: float, dt: float) -> tuple[float, float, float]:
+def integrate_arc(
+    x: float, y: float, yaw: float, v: float, w: float, dt: float
+) -> tuple[float, float, float]:
     """Exact unicycle integration over dt at constant (v, w)."""
     if abs(w) < 1e-9:
         return x + v * dt * math.cos(yaw), y + v * dt * math.sin(yaw), yaw
     yaw1 = yaw + w * dt
     r = v / w
-    return x + r * (math.sin(yaw1) - math.sin(yaw)), y - r * (math.cos(yaw1) - math.cos(yaw)), wrap_angle(yaw1)
+    return (
+        x + r * (math.sin(yaw1) - math.sin(yaw)),
+        y - r * (math.cos(yaw1) - math.cos(yaw)),
+        wrap_angle(yaw1),
+    )
 
 
 class Odometry:
@@ -101,7 +107,9 @@ class Footprint:
         o = self.offsets
         return np.stack([x + c * o[:, 0] - s * o[:, 1], y + s * o[:, 0] + c * o[:, 1]], axis=1)
 
-    def hits(self, world: World, table: ClassTable, pose: tuple[float, float, float], t_s: float = 0.0) -> bool:
+    def hits(
+        self, world: World, table: ClassTable, pose: tuple[float, float, float], t_s: float = 0.0
+    ) -> bool:
         pts = self.cells_world(pose)
         i, j, inside = world.cell_index(pts)
         if not inside.all():

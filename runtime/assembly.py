@@ -1,0 +1,183 @@
+"""Assemble the runtime: the slot board, the tasks in their order, and the input/command plumbing.
+
+`Runtime` is what `semnav run`, the dry run, replay, evaluation and the closed-loop tests share.
+The caller picks the scheduler: `RealtimeScheduler(rt.tasks)` on the robot, `SimScheduler(...)`
+everywhere time is simulated.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from drivers.base import CommandSink, OutputSink
+from drivers.rejections import InputCounters
+from runtime.candidates import CandidateSource
+from runtime.clock import Clock
+from runtime.state import CandidateSet, CostImage, make_board
+from runtime.task import Task
+from runtime.tasks.control import ControlTask
+from runtime.tasks.generator import GeneratorTask
+from runtime.tasks.observation import ObservationTask
+from runtime.tasks.reevaluation import ReevaluationTask
+from runtime.tasks.segmentation import SegmentationTask
+from runtime.tasks.status import StatusTask
+from semnav import messages as m
+from semnav.config.schema import RootConfig
+from semnav.perception.segmenter import Segmenter
+
+VALIDATORS: dict[str, Callable[[Any], Any]] = {
+    "lidar": m.validate_cloud,
+    "camera": m.validate_image,
+    "odom": m.validate_odometry,
+    "goal": m.validate_goal,
+    "gps": m.validate_gps,
+    "gps_goal": m.validate_gps_goal,
+}
+
+
+class OutputsTask(Task):
+    """Low-rate outputs for tools: the plan, the candidate set and the cost image."""
+
+    name = "outputs"
+
+    def __init__(self, rate_hz: float, board: Any, sink: OutputSink, max_cost: float):
+        super().__init__(rate_hz=rate_hz)
+        self.board, self.sink, self.max_cost = board, sink, max_cost
+        self._seen: dict[str, int] = {}
+
+    def _new(self, name: str) -> Any:
+        s = self.board[name].latest()
+        if s is None or self._seen.get(name) == s.seq:
+            return None
+        self._seen[name] = s.seq
+        return s.value
+
+    def step(self, now: float) -> None:
+        plan = self._new("plan")
+        if plan is not None:
+            self.sink.publish_plan(plan.waypoints_odom, now)
+        cands: CandidateSet | None = self._new("candidates")
+        if cands is not None and cands.trajs_base is not None:
+            self.sink.publish_candidates(cands.trajs_base, cands.feasible, cands.cost, cands.best, now)
+        cimg: CostImage | None = self._new("cost_image")
+        if cimg is not None:
+            self.sink.publish_cost_image(cimg.cost, self.max_cost, now)
+
+
+class Runtime:
+    def __init__(
+        self,
+        cfg: RootConfig,
+        clock: Clock,
+        segmenter: Segmenter,
+        source: CandidateSource,
+        command_sink: CommandSink | None = None,
+        output_sink: OutputSink | None = None,
+        seed: int = 0,
+    ):
+        self.cfg = cfg
+        self.clock = clock
+        self.board = make_board(cfg, clock)
+        self.counters = InputCounters(now=clock.now, source="runtime")
+        self.segmenter = segmenter
+        self.observation = ObservationTask(cfg, self.board, seed=seed)
+        self.segmentation = SegmentationTask(cfg, self.board, segmenter)
+        self.generator = GeneratorTask(cfg, self.board, source, seed=seed)
+        self.control = ControlTask(cfg, self.board, command_sink)
+        tasks: list[Task] = [self.observation, self.segmentation, self.generator]
+        self.reevaluation: ReevaluationTask | None = None
+        if cfg.selection.policy == "async":
+            self.reevaluation = ReevaluationTask(cfg, self.board)
+            tasks.append(self.reevaluation)
+        tasks.append(self.control)
+        if output_sink is not None:
+            max_cost = max(c.cost for c in cfg.segmentation.classes)
+            tasks.append(OutputsTask(cfg.rates.tasks.outputs_hz, self.board, output_sink, max_cost))
+        self.status_task = StatusTask(cfg.rates.tasks.status_hz, self.board, self.collect_status)
+        tasks.append(self.status_task)
+        self.tasks = tasks
+        self.command_sink = command_sink
+        self.scheduler_status: Callable[[], dict[str, Any]] = dict
+        self.driver_stats: Callable[[], dict[str, Any]] = dict
+
+    # ---- inputs ------------------------------------------------------------------------------
+    def deliver(self, name: str, msg: Any) -> None:
+        """Validate and write one input (on the loop thread). Bad input is counted, never raised."""
+        try:
+            check = VALIDATORS.get(name)
+            if check is not None:
+                msg = check(msg)
+        except m.MessageError as err:
+            self.counters.rejected(name, err)
+            return
+        except Exception as err:  # a validator must never take the runtime down
+            self.counters.rejected(name, m.MessageError("malformed", repr(err)))
+            return
+        if name not in self.board:
+            self.counters.rejected(name, m.MessageError("unknown", f"no input named {name!r}"))
+            return
+        self.counters.received(name)
+        self.board[name].write(msg)
+
+    # ---- control -----------------------------------------------------------------------------
+    def set_prompts(self, classes: Any) -> list[str]:
+        """Validate and swap the segmentation classes/costs atomically; [] when accepted."""
+        upd = self.segmenter.update_classes(classes)
+        return [] if upd.accepted else list(upd.errors)
+
+    def prompts(self) -> dict[str, Any]:
+        ps = self.segmenter.prompts
+        return {
+            "classes": [{"name": n, "cost": c} for n, c in zip(ps.names, ps.costs, strict=True)],
+            "template": ps.template,
+        }
+
+    def set_goal(self, goal: Any) -> list[str]:
+        name = "gps_goal" if isinstance(goal, m.GpsGoal) else "goal"
+        try:
+            goal = VALIDATORS[name](goal)
+        except m.MessageError as err:
+            self.counters.rejected(name, err)
+            return [str(err)]
+        self.deliver(name, goal)
+        return []
+
+    # ---- status ------------------------------------------------------------------------------
+    def collect_status(self, now: float) -> dict[str, Any]:
+        plan = self.board["plan"].value
+        gs = self.board["goal_state"].value
+        return {
+            "time_s": round(now, 3),
+            "mode": self.control.mode,
+            "stop_reason": self.control.gate.active_reason,
+            "policy": self.cfg.selection.policy,
+            "planner": self.cfg.planner.kind,
+            "segmenter": self.segmentation.backend,
+            "generator": self.generator.source.name,
+            "tasks": self.scheduler_status(),
+            "slot_age_s": self.board.ages(now),
+            "plan": None
+            if plan is None
+            else {
+                "waypoints_odom": np.round(plan.waypoints_odom, 3).tolist(),
+                "cost": None if not math.isfinite(plan.cost) else round(plan.cost, 4),
+                "n_traversed": plan.n_traversed,
+            },
+            "goal": None if gs is None else {"reached": gs.reached, "distance_m": gs.distance_m},
+            "counts": {
+                "switches": self.generator.switches
+                + (self.reevaluation.switches if self.reevaluation else 0),
+                "recoveries": self.generator.recoveries,
+                "commands": self.control.commands,
+                "inputs": self.counters.stats(),
+                "drivers": self.driver_stats(),
+            },
+        }
+
+    @property
+    def switches(self) -> int:
+        return self.generator.switches + (self.reevaluation.switches if self.reevaluation else 0)

@@ -1,0 +1,88 @@
+"""Re-evaluation, at f_clip (2.5 Hz): the asynchronous update policy of Sec. III-B.4.
+
+At every new cost image it re-costs the executing plan (traversed waypoints frozen, the rest
+re-projected) and the latest candidate set re-projected into the same image, and replaces the plan
+only if the best candidate is cheaper by the hysteresis margin epsilon. Not used under `fixf`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from runtime.slots import SlotBoard
+from runtime.state import CandidateSet, CostImage, ElevationState, Observation
+from runtime.task import Task
+from runtime.tasks.generator import recost_plan
+from semnav.camera import CameraModel
+from semnav.config.schema import RootConfig
+from semnav.selection.collision import footprint_max_map
+from semnav.selection.scoring import score_candidates, select
+from semnav.selection.switching import decide
+
+
+class ReevaluationTask(Task):
+    name = "reevaluation"
+    heavy = True
+
+    def __init__(self, cfg: RootConfig, board: SlotBoard):
+        super().__init__(rate_hz=cfg.rates.tasks.reevaluation_hz, latency_s=cfg.latency.reevaluation_s)
+        self.cfg = cfg
+        self.board = board
+        self.camera = CameraModel.from_config(cfg.camera)
+        self._cost_seq = 0
+        self.switches = 0
+        self.evaluations = 0
+
+    def snapshot(self, now: float) -> Any:
+        cimg_s = self.board["cost_image"].latest()
+        plan = self.board["plan"].value
+        cands: CandidateSet | None = self.board["candidates"].value
+        obs: Observation | None = self.board["observation"].value
+        if cimg_s is None or plan is None or cands is None or obs is None or obs.goal_odom is None:
+            return None
+        if cimg_s.seq == self._cost_seq:
+            return None  # nothing new to look at
+        self._cost_seq = cimg_s.seq
+        return cimg_s.value, plan, cands, self.board["elevation"].value, obs.goal_odom, plan
+
+    def compute(self, inputs: Any, now: float) -> Any:
+        if inputs is None:
+            return None
+        cimg, plan, cands, elev, goal_odom, plan_in = inputs
+        cimg: CostImage
+        elev: ElevationState | None
+        fmap = footprint_max_map(elev.map, self.cfg.robot.footprint_m) if elev is not None else None
+        current = recost_plan(plan, cimg.pose, self.camera, cimg.cost, goal_odom, elev, fmap, self.cfg)
+        ok = np.flatnonzero(cands.feasible)
+        if len(ok) == 0:
+            return current, None, plan_in
+        trajs_ref = cimg.pose.to_base(cands.trajs_odom[ok])
+        scores = score_candidates(
+            trajs_ref, self.camera, cimg.cost, cimg.pose.to_base(goal_odom), self.cfg.selection
+        )
+        best = select(scores.total, np.ones(len(ok), dtype=bool))
+        decision = decide(current, trajs_ref, scores, best, cimg.pose, self.cfg.selection)
+        return current, decision, plan_in
+
+    def publish(self, outputs: Any, now: float) -> None:
+        if outputs is None:
+            return
+        current, decision, plan_in = outputs
+        self.evaluations += 1
+        if self.board["plan"].value is not plan_in:
+            return  # the generator replaced the plan meanwhile: its decision is newer
+        if decision is not None and decision.switched and decision.plan is not None:
+            self.switches += 1
+            self.log.info(
+                "plan switched on re-evaluation",
+                new_cost=round(decision.new_cost, 3),
+                current_cost=None if decision.current_cost is None else round(decision.current_cost, 3),
+            )
+            self.board["plan"].write(decision.plan)
+        elif current is not None and current.feasible:
+            self.board["plan"].write(current.plan)  # frozen terms and progress carried forward
+
+    def status(self) -> dict[str, Any]:
+        return {"switches": self.switches, "evaluations": self.evaluations}
