@@ -240,6 +240,7 @@ zenoh:
     gps: gps/fix                                 # sensor_msgs/NavSatFix (optional)
     gps_goal: gps_goal                           # sensor_msgs/NavSatFix used as a goal (optional)
     ground_truth_classes: sim/classes            # sensor_msgs/Image mono8 class ids (simulator only)
+    sim_status: sim/status                       # queryable of `semnav mock`: JSON ground truth
     cmd_vel: cmd_vel                             # geometry_msgs/Twist, out
     plan: semnav/plan                            # nav_msgs/Path, out
     candidates: semnav/candidates                # semnav/Candidates1 binary, out (docs/INTERFACES.md)

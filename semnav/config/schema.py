@@ -407,6 +407,7 @@ class ZenohKeys(Section):
     gps: str = "gps/fix"
     gps_goal: str = "gps_goal"  # sensor_msgs/NavSatFix used as a goal (optional)
     ground_truth_classes: str = "sim/classes"
+    sim_status: str = "sim/status"  # queryable of `semnav mock`: JSON ground truth (docs/INTERFACES.md)
     cmd_vel: str = "cmd_vel"
     plan: str = "semnav/plan"
     candidates: str = "semnav/candidates"
