@@ -73,9 +73,13 @@ def run_episode(
     src = source or make_source(cfg)
     rt = Runtime(cfg, clock, seg, src, seed=seed)
     ep = SimEpisode(cfg, world, start, goal_xy, seed=seed)
+    # Render a sensor only as often as a task reads it: the observation task takes the latest cloud
+    # at its rate, segmentation the latest image at its rate. The sim task runs first at each tick,
+    # so a frame rendered at t is the one the reader snapshots at t. `sensor_hz` overrides this
+    # (e.g. the real sensor rates, to exercise dropped frames).
     hz = {
-        "lidar": cfg.rates.inputs.lidar.rate_hz,
-        "camera": cfg.rates.inputs.camera.rate_hz,
+        "lidar": min(cfg.rates.inputs.lidar.rate_hz, cfg.rates.tasks.observation_hz),
+        "camera": min(cfg.rates.inputs.camera.rate_hz, cfg.rates.tasks.segmentation_hz),
         **(sensor_hz or {}),
     }
     sched: SimScheduler

@@ -56,7 +56,7 @@ class SimWorldTask(Task):
             self.ep.step(v, w, now - self._last_t)
         self._last_t = now
         if not self.goal_sent:
-            self.deliver("goal", GoalPose(*self.ep.goal_xy))
+            self.deliver("goal", GoalPose(*self.ep.goal_odom))
             self.goal_sent = True
         o = self.ep.odometry()
         due = {k: now >= self._next[k] - 1e-9 for k in self.periods}
