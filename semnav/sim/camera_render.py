@@ -3,11 +3,15 @@
 Every pixel ray comes from `semnav.camera.CameraModel.pixel_rays` (distortion removed), so a world
 point drawn here lands where `CameraModel.project` puts it. Rendering reuses the LiDAR's column
 trick: the horizontal field of view is cut into azimuth *slices* (about one per image column); the
-world is sampled once per slice along a 2-D ray, and each pixel finds its first solid hit with one
-`searchsorted` on the running maximum of the slice's elevation profile. Canopies are intersected
+world is sampled once per slice along a 2-D ray, and each pixel finds its first solid hit with a
+`searchsorted` on the running maximum of its slice's elevation profile. Canopies are intersected
 exactly (spheroids), only for the pixels inside each canopy's angular box. Appearance: per-class
 colour, procedural texture (tiles, bricks, windows, grass blades, leaves, noise), a low-frequency
 colour variation, a sun term on vertical faces, distance fog, and a sky gradient.
+
+Cheaper outputs for closed-loop evaluation: `render(..., rgb=False)` and `render_classes` skip all
+shading (the oracle segmenter needs only the class image), and `scaled_camera` gives the same lens
+at a lower resolution for a downscaled render.
 
 Approximation: a pixel samples the world along its slice's azimuth (error < half a slice, about
 0.07 degrees at 640 px across 90 degrees).
@@ -25,25 +29,68 @@ from scipy import ndimage
 from semnav.camera import CameraModel
 from semnav.config.schema import SimConfig
 from semnav.sim.classes import ClassTable, SimClass
-from semnav.sim.lidar import RowSearch, _hit_cells, add_people_to_profiles, canopy_pairs, range_samples
+from semnav.sim.lidar import add_people_to_profiles, canopy_pairs, range_samples
 from semnav.sim.world import World
 
 F32 = NDArray[np.float32]
 
 _TEX = 256  # side of the tiled noise textures
 _SUN_AZ = math.radians(135.0)
+_TEXTURES = ("plain", "noise", "tiles", "stripes", "blades", "leaves", "bark", "bricks", "sky")
+_WINDOW_RGB = (0.32, 0.38, 0.46)
 
 
 @dataclass(frozen=True)
 class CameraFrame:
-    rgb: NDArray[np.uint8]  # (H, W, 3)
+    rgb: NDArray[np.uint8] | None  # (H, W, 3); None only from render(..., rgb=False)
     classes: NDArray[np.uint8]  # (H, W) ground-truth class id (sky = 0)
     depth_m: F32  # (H, W) distance along the ray [m], inf for sky
+
+
+@dataclass(frozen=True)
+class _Cast:
+    """Per-pixel ray-cast result in sorted (slice, slope) order; see `CameraRenderer._cast`."""
+
+    cls: NDArray[np.uint8]  # (N,) class id, SKY where nothing is hit
+    hit: NDArray[np.bool_]  # (N,)
+    vertical: NDArray[np.bool_]  # (N,) the hit is on a vertical face
+    r_hit: F32  # (N,) horizontal range of the hit [m] (meaningless where not hit)
+    ox: float
+    oy: float
+    z0: float
+    yaw: float
+
+
+def scaled_camera(camera: CameraModel, factor: float) -> CameraModel:
+    """The same lens and mounting at `factor` times the resolution (e.g. 0.5: 320 x 240 from 640 x 480).
+
+    Focal lengths scale with the image; the principal point maps pixel centres onto pixel centres
+    (``c' = (c + 0.5) f - 0.5``); distortion acts on normalised coordinates and is unchanged.
+    """
+    if not 0.0 < factor <= 4.0:
+        raise ValueError(f"scaled_camera: factor must be in (0, 4], got {factor}")
+    w, h = round(camera.width_px * factor), round(camera.height_px * factor)
+    if w < 1 or h < 1:
+        raise ValueError(f"scaled_camera: factor {factor} leaves an empty image ({w} x {h})")
+    fx, fy = w / camera.width_px, h / camera.height_px
+    K = camera.K.copy()
+    K[0, 0] *= fx
+    K[1, 1] *= fy
+    K[0, 2] = (K[0, 2] + 0.5) * fx - 0.5
+    K[1, 2] = (K[1, 2] + 0.5) * fy - 0.5
+    return CameraModel(K, camera.distortion, camera.T_rc, w, h)
 
 
 def _tiled_noise(rng: np.random.Generator, sigma: float) -> F32:
     z = ndimage.gaussian_filter(rng.normal(size=(_TEX, _TEX)), sigma, mode="wrap")
     return ((z - z.mean()) / (z.std() + 1e-9)).astype(np.float32)
+
+
+def _pack_rgb(rgb: NDArray[np.uint8]) -> NDArray[np.uint32]:
+    """(N, 3) uint8 -> (N,) uint32 little-endian RGBx, so a pixel moves in one 4-byte gather."""
+    out = np.zeros((rgb.shape[0], 4), dtype=np.uint8)
+    out[:, :3] = rgb
+    return out.view(np.uint32).ravel()
 
 
 class CameraRenderer:
@@ -69,16 +116,17 @@ class CameraRenderer:
         step = (hi - lo) / max(n_sl - 1, 1)
         pix_slice = np.clip(np.rint((rel - lo) / max(step, 1e-12)), 0, n_sl - 1).astype(np.intp)
         # Every per-pixel array is kept in (slice, slope) order: queries sorted like the keys make
-        # the searches and gathers cache-friendly; `order` scatters the result back to the image.
+        # the searches and gathers cache-friendly; `inv_order` gathers the result into the image.
         self.order = np.lexsort((self.slope, pix_slice))  # (N,) sorted position -> pixel
         self.slope = self.slope[self.order]
         self.sec = self.sec[self.order]
         self.pix_slice = pix_slice[self.order]
         self.pix_az = az[self.order]
         self.r = range_samples(0.1, self.max_range_m, sim.lidar_step_m)  # (S,)
-        self.row_base = self.pix_slice * self.r.size  # (N,) flat offset of each pixel's slice row
+        self.row_base = (self.pix_slice * self.r.size).astype(np.int32)  # (N,) flat offset of the slice row
         self.inv_order = np.argsort(self.order)  # (N,) pixel -> sorted position
-        self._search = RowSearch(self.pix_slice, self.slope, n_sl)
+        # Slice k owns sorted positions bounds[k] : bounds[k + 1] (slopes ascending inside).
+        self.bounds = np.searchsorted(self.pix_slice, np.arange(n_sl + 1)).tolist()
         self.r32 = self.r.astype(np.float32)
         self.inv_r = (1.0 / self.r).astype(np.float32)
         self.dr32 = np.diff(self.r, append=self.r[-1]).astype(np.float32)
@@ -98,22 +146,56 @@ class CameraRenderer:
         ).astype(np.float32)
         self.w_mid = (0.5 * jit + 0.15 * (tex == _TEXTURES.index("leaves"))).astype(np.float32)
         self.w_coarse = (0.6 * jit).astype(np.float32)
-        self.tex_id = tex
-        self.inv_scale = (1.0 / tb.texture_scale_m).astype(np.float32)
+        self.tex_id = tex.astype(np.uint8)
+        # 16 texels per texture_scale_m; 16 is a power of two, so u16 / 16 is exactly u.
+        self.inv_scale16 = (16.0 / tb.texture_scale_m).astype(np.float32)
         self.cos_az = np.cos(self.pix_az).astype(np.float32)
         self.sin_az = np.sin(self.pix_az).astype(np.float32)
         self.slope32 = self.slope.astype(np.float32)
         self.sec32 = self.sec.astype(np.float32)
+        self.fog_k32 = (self.sec * (-1.0 / self.fog_m)).astype(np.float32)  # (N,) fog exponent per metre
         self.rgb_lut = tb.rgb.astype(np.float32)
+        self.lut_ch = [np.ascontiguousarray(self.rgb_lut[:, ch]) for ch in range(3)]
         el = np.arctan(self.slope)
         self.horizon = np.array([0.80, 0.86, 0.92], dtype=np.float32)
         k = np.clip(el / 0.6, 0.0, 1.0)[:, None]
         sky = self.horizon * (1 - k) + tb.rgb[SimClass.SKY] * 0.85 * k  # (N, 3)
         self.sky_u8 = (np.clip(sky, 0, 1) * 255).astype(np.uint8)
+        self.sky32 = _pack_rgb(self.sky_u8)  # (N,) packed, sorted order
+        # Canopy search keys: one fixed span per slice, wider than every pixel slope.
+        self._canopy_bound = float(np.abs(self.slope).max()) + 1.0
+        self._canopy_span = 2.0 * self._canopy_bound + 1.0
+        self._canopy_keys = self.slope + self.pix_slice * self._canopy_span
         self.shape = (h, w)
 
     # ----------------------------------------------------------------------------------------------
-    def render(self, world: World, pose_xy_yaw: tuple[float, float, float], t_s: float = 0.0) -> CameraFrame:
+    def render(
+        self, world: World, pose_xy_yaw: tuple[float, float, float], t_s: float = 0.0, *, rgb: bool = True
+    ) -> CameraFrame:
+        """RGB, class and depth images from the robot at world pose (x [m], y [m], yaw [rad]) at `t_s`.
+
+        `rgb=False` skips the shading (about half the cost) and returns ``rgb=None``.
+        """
+        cast = self._cast(world, pose_xy_yaw, t_s)
+        h, w = self.shape
+        inv = self.inv_order
+        cls_img = cast.cls[inv].reshape(h, w)
+        depth = np.where(cast.hit, cast.r_hit * self.sec32, np.float32(np.inf))[inv].reshape(h, w)
+        if not rgb:
+            return CameraFrame(None, cls_img, depth)
+        packed = self._shade(cast)[inv]  # (N,) uint32
+        img = np.ascontiguousarray(packed.view(np.uint8).reshape(h, w, 4)[..., :3])
+        return CameraFrame(img, cls_img, depth)
+
+    def render_classes(
+        self, world: World, pose_xy_yaw: tuple[float, float, float], t_s: float = 0.0
+    ) -> NDArray[np.uint8]:
+        """Only the (H, W) ground-truth class image (for the oracle segmenter); no shading, no depth."""
+        cast = self._cast(world, pose_xy_yaw, t_s)
+        return cast.cls[self.inv_order].reshape(self.shape)
+
+    # ----------------------------------------------------------------------------------------------
+    def _cast(self, world: World, pose_xy_yaw: tuple[float, float, float], t_s: float) -> _Cast:
         x, y, yaw = (float(v) for v in pose_xy_yaw)
         c, s = math.cos(yaw), math.sin(yaw)
         ox = x + c * self.centre[0] - s * self.centre[1]
@@ -124,14 +206,20 @@ class CameraRenderer:
         r = self.r
         res = world.resolution_m
         hh, ww = world.shape
-        ii = np.clip(((oy + sw[:, None] * r[None, :]) * (1.0 / res)).astype(np.int32), 0, hh - 1)
-        jj = np.clip(((ox + cw[:, None] * r[None, :]) * (1.0 / res)).astype(np.int32), 0, ww - 1)
-        flat = ii * ww + jj  # (K, S)
+        # Every sample (and so every hit) lies inside the world when the view disc does: no clipping.
+        r_max = float(r[-1])
+        inside = ox - r_max >= 0 and oy - r_max >= 0 and ox + r_max < ww * res and oy + r_max < hh * res
+        fi = ((oy + sw[:, None] * r[None, :]) * (1.0 / res)).astype(np.int32)  # (K, S)
+        fj = ((ox + cw[:, None] * r[None, :]) * (1.0 / res)).astype(np.int32)
+        if not inside:
+            np.clip(fi, 0, hh - 1, out=fi)
+            np.clip(fj, 0, ww - 1, out=fj)
+        flat = fi * np.int32(ww) + fj  # (K, S)
         surf = world.surface_m.ravel()[flat]
         person = add_people_to_profiles(world, t_s, ox, oy, cw, sw, r, surf, flat, self.max_range_m)
         t = (surf - np.float32(z0)) * self.inv_r[None, :]  # (K, S) float32
         cm = np.maximum.accumulate(t, axis=1)
-        idx = self._search.first(cm)  # (N,)
+        idx = self._first_hits(cm)  # (N,)
         n_s = r.size
         hit = idx < n_s
         safe = np.minimum(idx, n_s - 1)
@@ -144,31 +232,48 @@ class CameraRenderer:
         frac[idx == 0] = 1.0
         r_hit = self.r32[prev] + frac * self.dr32[prev]  # (N,) float32
         surf_f = surf.ravel()
+        cell1 = flat.ravel()[f1]
         vertical = (surf_f[f1] - surf_f[f0]) > 0.05
+        # Class of each hit: the cell under the refined ground point, or the face's own sample.
         ps = self.pix_slice
-        cls = world.cls.ravel()[_hit_cells(world, ox, oy, cw[ps], sw[ps], r_hit, flat.ravel()[f1], vertical)]
+        gi = ((oy + sw[ps] * r_hit) * (1.0 / res)).astype(np.int32)
+        gj = ((ox + cw[ps] * r_hit) * (1.0 / res)).astype(np.int32)
+        if not inside:
+            np.clip(gi, 0, hh - 1, out=gi)
+            np.clip(gj, 0, ww - 1, out=gj)
+        cell = np.where(vertical, cell1, gi * np.int32(ww) + gj)
+        cls = world.cls.ravel()[cell]
         if person.any():
             cls = np.where(person.ravel()[f1], np.uint8(SimClass.PERSON), cls)
         # Canopies (exact spheroids), only in each canopy's angular box.
-        rc = self._canopy(world, ox, oy, yaw, z0, np.where(hit, r_hit, np.inf))
-        canopy = rc < np.where(hit, r_hit, np.inf)
-        r_hit = np.where(canopy, rc, r_hit)
-        hit |= canopy
-        cls = np.where(canopy, np.uint8(SimClass.CANOPY), cls)
-        vertical &= ~canopy
+        r_solid = np.where(hit, r_hit, np.float32(np.inf))
+        canopy = self._canopy(world, ox, oy, yaw, z0, r_solid)  # (N,) entry range, inf = none
+        in_canopy = canopy < r_solid
+        if in_canopy.any():
+            r_hit = np.where(in_canopy, canopy, r_hit).astype(np.float32)
+            hit |= in_canopy
+            cls[in_canopy] = SimClass.CANOPY
+            vertical &= ~in_canopy
         hit &= r_hit <= self.max_range_m
-        cls = np.where(hit, cls, np.uint8(SimClass.SKY)).astype(np.uint8)
-        rgb_s = self._shade(cls, hit, vertical, r_hit, ox, oy, z0, yaw)
-        h, w = self.shape
-        inv = self.inv_order
-        rgb = rgb_s[inv]
-        cls_img = cls[inv]
-        depth = np.where(hit, r_hit * self.sec32, np.float32(np.inf))[inv]
-        return CameraFrame(rgb.reshape(h, w, 3), cls_img.reshape(h, w), depth.reshape(h, w))
+        cls[~hit] = SimClass.SKY
+        return _Cast(cls, hit, vertical, r_hit, ox, oy, z0, yaw)
+
+    def _first_hits(self, cm: F32) -> NDArray[np.intp]:
+        """(N,) first sample of each pixel's slice profile `cm` (K, S) reaching its slope; S if none.
+
+        One `searchsorted` per slice on its own monotone row (no offsets or clipping needed).
+        """
+        out = np.empty(self.slope.size, dtype=np.intp)
+        b, slope = self.bounds, self.slope
+        for k in range(cm.shape[0]):
+            a, e = b[k], b[k + 1]
+            if a < e:
+                out[a:e] = np.searchsorted(cm[k], slope[a:e], side="left")
+        return out
 
     # ----------------------------------------------------------------------------------------------
     def _canopy(
-        self, world: World, ox: float, oy: float, yaw: float, z0: float, r_solid: NDArray[np.float64]
+        self, world: World, ox: float, oy: float, yaw: float, z0: float, r_solid: F32
     ) -> NDArray[np.float64]:
         out = np.full(self.slope.shape, np.inf)
         n_sl = self.slice_rel.size
@@ -189,16 +294,18 @@ class CameraRenderer:
         col, along, perp2, rad, zc, hh, lo, hi = (a[valid] for a in (col, along, perp2, rad, zc, hh, lo, hi))
         if col.size == 0:
             return out
-        span = float(max(np.abs(self.slope).max(), np.abs(lo).max(), np.abs(hi).max())) * 2 + 1
-        keys = self.slope + self.pix_slice * span
+        # Clipping the slope box to the pixels' own slope range selects the same pixels.
+        bound, span = self._canopy_bound, self._canopy_span
+        lo = np.clip(lo, -bound, bound)
+        hi = np.clip(hi, -bound, bound)
+        keys = self._canopy_keys
         a = np.searchsorted(keys, lo + col * span, side="left")
         b = np.searchsorted(keys, hi + col * span, side="right")
         counts = np.maximum(b - a, 0)
         if counts.sum() == 0:
             return out
         pair = np.repeat(np.arange(col.size), counts)
-        pos = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts) + a[pair]
-        pix = pos
+        pix = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts) + a[pair]
         m = self.slope[pix]
         ia = 1.0 / rad[pair] ** 2
         ih = 1.0 / hh[pair] ** 2
@@ -212,35 +319,28 @@ class CameraRenderer:
         np.minimum.at(out, pix[ok], r1[ok])
         return out
 
-    def _shade(
-        self,
-        cls: NDArray[np.uint8],
-        hit: NDArray[np.bool_],
-        vertical: NDArray[np.bool_],
-        r_h: NDArray[np.float64],
-        ox: float,
-        oy: float,
-        z0: float,
-        yaw: float,
-    ) -> NDArray[np.uint8]:
-        """(N, 3) uint8 colours in sorted pixel order; only hit pixels are textured."""
-        out = self.sky_u8.copy()
-        px = np.flatnonzero(hit)
+    def _shade(self, cast: _Cast) -> NDArray[np.uint32]:
+        """(N,) packed RGBx colours in sorted pixel order; only hit pixels are textured."""
+        out = self.sky32.copy()
+        px = np.flatnonzero(cast.hit)
         if px.size == 0:
             return out
-        c = cls[px]
-        vert = vertical[px]
-        rr = r_h[px]
-        cy, sy = math.cos(yaw), math.sin(yaw)
+        c = cast.cls[px]
+        vert = cast.vertical[px]
+        rr = cast.r_hit[px]
+        cy, sy = math.cos(cast.yaw), math.sin(cast.yaw)
         ca, sa = self.cos_az[px], self.sin_az[px]
-        hx = np.float32(ox) + rr * (ca * cy - sa * sy)
-        hy = np.float32(oy) + rr * (sa * cy + ca * sy)
-        hz = np.float32(z0) + rr * self.slope32[px]
-        inv = self.inv_scale[c]
-        # Texture coordinates: ground uses (x, y); vertical faces use (along-face, z).
-        u = np.where(vert, hx + hy, hx) * inv
-        v = np.where(vert, hz, hy) * inv
-        t_uv = ((v * 16).astype(np.int32) & (_TEX - 1)) * _TEX + ((u * 16).astype(np.int32) & (_TEX - 1))
+        dx = ca * np.float32(cy) - sa * np.float32(sy)  # (M,) world direction of each pixel ray
+        dy = sa * np.float32(cy) + ca * np.float32(sy)
+        hx = np.float32(cast.ox) + rr * dx
+        hy = np.float32(cast.oy) + rr * dy
+        hz = np.float32(cast.z0) + rr * self.slope32[px]
+        inv16 = self.inv_scale16[c]
+        # Texture coordinates (x16): ground uses (x, y); vertical faces use (along-face, z).
+        any_vert = bool(vert.any())
+        u16 = (np.where(vert, hx + hy, hx) if any_vert else hx) * inv16
+        v16 = (np.where(vert, hz, hy) if any_vert else hy) * inv16
+        t_uv = (v16.astype(np.int32) & (_TEX - 1)) * _TEX + (u16.astype(np.int32) & (_TEX - 1))
         t_c = ((hy * 2).astype(np.int32) & (_TEX - 1)) * _TEX + ((hx * 2).astype(np.int32) & (_TEX - 1))
         bright = 1.0 + self.w_fine[c] * self.tex_fine.ravel()[t_uv]
         bright += self.w_mid[c] * self.tex_mid.ravel()[t_uv]
@@ -250,32 +350,39 @@ class CameraRenderer:
         for name, factor in (("tiles", 0.72), ("bricks", 0.75)):
             k = np.flatnonzero(tid == _TEXTURES.index(name))
             if k.size:
-                fu, fv = u[k] % 1.0, v[k] % 1.0
+                u, v = u16[k] / 16, v16[k] / 16
+                fu, fv = u % 1.0, v % 1.0
                 if name == "tiles":
                     joint = (fu < 0.06) | (fv < 0.06)
                 else:
-                    joint = (fv < 0.08) | (((u[k] + 0.5 * np.floor(v[k])) % 1.0) < 0.05)
+                    joint = (fv < 0.08) | (((u + 0.5 * np.floor(v)) % 1.0) < 0.05)
                 bright[k[joint]] *= factor
-        col = self.rgb_lut[c] * bright[:, None]  # (M, 3)
-        k = np.flatnonzero(vert & (c == SimClass.BUILDING))
-        if k.size:
-            fu = u[k] % 1.0
-            fz = (hz[k] / 3.0) % 1.0
-            win = k[(fu > 0.25) & (fu < 0.75) & (fz > 0.35) & (fz < 0.8)]
-            col[win] = np.array([0.32, 0.38, 0.46], dtype=np.float32)
-        k = np.flatnonzero(vert)
-        if k.size:  # vertical faces lit by the sun according to the way they face
+        base = [lut[c] for lut in self.lut_ch]  # 3 x (M,)
+        if any_vert:
+            k = np.flatnonzero(vert)
+            kb = k[c[k] == SimClass.BUILDING]
+            if kb.size:  # windows: a flat glass colour in place of the textured wall
+                fu = (u16[kb] / 16) % 1.0
+                fz = (hz[kb] / 3.0) % 1.0
+                win = kb[(fu > 0.25) & (fu < 0.75) & (fz > 0.35) & (fz < 0.8)]
+                bright[win] = 1.0
+                for ch in range(3):
+                    base[ch][win] = _WINDOW_RGB[ch]
+            # Vertical faces lit by the sun according to the way they face.
             sun = 0.72 - 0.22 * (
-                (ca[k] * cy - sa[k] * sy) * math.cos(_SUN_AZ) + (sa[k] * cy + ca[k] * sy) * math.sin(_SUN_AZ)
+                dx[k] * np.float32(math.cos(_SUN_AZ)) + dy[k] * np.float32(math.sin(_SUN_AZ))
             )
-            sun = np.where(c[k] == SimClass.STAIRS, sun * 0.7, sun)
-            col[k] *= sun[:, None]
-        fog = (1.0 - np.exp(rr * self.sec32[px] * np.float32(-1.0 / self.fog_m)))[:, None]
-        col += (self.horizon - col) * fog
-        np.clip(col, 0.0, 1.0, out=col)
-        col *= 255.0
-        out[px] = col.astype(np.uint8)
+            sun = np.where(c[k] == SimClass.STAIRS, sun * np.float32(0.7), sun)
+            bright[k] *= sun
+        fog = np.exp(rr * self.fog_k32[px])  # (M,) 1 - fog amount
+        bright *= fog
+        keep = np.float32(255.0) * (1.0 - fog)  # fog towards the horizon colour, in 0..255
+        rgbx = np.zeros((px.size, 4), dtype=np.uint8)
+        for ch in range(3):
+            col = base[ch] * bright
+            col *= np.float32(255.0)
+            col += keep * self.horizon[ch]
+            np.clip(col, 0.0, 255.0, out=col)
+            rgbx[:, ch] = col
+        out[px] = rgbx.view(np.uint32).ravel()
         return out
-
-
-_TEXTURES = ("plain", "noise", "tiles", "stripes", "blades", "leaves", "bark", "bricks", "sky")

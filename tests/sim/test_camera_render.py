@@ -1,10 +1,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from semnav.camera import CameraModel
 from semnav.config import RootConfig
-from semnav.sim.camera_render import CameraRenderer
+from semnav.sim.camera_render import CameraRenderer, scaled_camera
 from semnav.sim.classes import SimClass
 from semnav.sim.world import flat_world
 
@@ -57,3 +58,38 @@ def test_sky_above_horizon_and_depth(cfg: RootConfig) -> None:
     assert abs(frame.depth_m[h - 1, w // 2] - expected) < 0.1
     # Sky and ground look different.
     assert np.abs(frame.rgb[0].astype(int).mean(0) - frame.rgb[-1].astype(int).mean(0)).sum() > 60
+
+
+def test_class_only_render_equals_full_render(cfg: RootConfig) -> None:
+    from semnav.sim.worldgen import generate_world
+
+    world = generate_world(cfg.sim, "campus", 3, size_m=40.0)
+    line = world.walkways[0]
+    x, y = (float(v) for v in line[len(line) // 2])
+    cam = scaled_camera(CameraModel.from_config(cfg.camera), 0.25)
+    r = CameraRenderer(cam, cfg.sim)
+    full = r.render(world, (x, y, 0.3), 2.0)
+    light = r.render(world, (x, y, 0.3), 2.0, rgb=False)
+    assert light.rgb is None and full.rgb is not None
+    np.testing.assert_array_equal(light.classes, full.classes)
+    np.testing.assert_array_equal(light.depth_m, full.depth_m)
+    np.testing.assert_array_equal(r.render_classes(world, (x, y, 0.3), 2.0), full.classes)
+    assert len(np.unique(full.classes)) >= 3  # a real view, not an empty one
+
+
+def test_scaled_camera_keeps_the_geometry(cfg: RootConfig) -> None:
+    cam = CameraModel.from_config(cfg.camera)
+    half = scaled_camera(cam, 0.5)
+    assert half.image_shape == (cam.height_px // 2, cam.width_px // 2)
+    p = np.array([[6.0, 1.5, -0.4], [12.0, -2.0, 1.0]])  # robot-frame points
+    np.testing.assert_allclose(half.project(p).uv, (cam.project(p).uv + 0.5) * 0.5 - 0.5, atol=1e-6)
+    # The downscaled render is the full one seen at half resolution: the marker still lands there.
+    world, pose = _marker_world()
+    frame = CameraRenderer(half, cfg.sim).render(world, pose)
+    u, v = half.project(np.array([[8.0, 1.0, 0.0]])).uv[0]
+    rows, cols = np.nonzero(frame.classes == SimClass.SAND)
+    assert rows.size >= 1
+    assert abs(cols.mean() - u) < 1.0 and abs(rows.mean() - v) < 1.0
+    for bad in (0.0, -1.0, 5.0):
+        with pytest.raises(ValueError, match="factor"):
+            scaled_camera(cam, bad)
