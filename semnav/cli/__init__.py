@@ -17,6 +17,7 @@ COMMAND_MODULES: list[str] = [
     "bench",
     "datagen",
     "recording",
+    "replay",
     "train",
     "evaluate",
     "models",
