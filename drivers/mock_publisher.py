@@ -179,7 +179,7 @@ class MockPublisher:
                 self.rates[kind].tick(now)
             if due[kind]:
                 if w.idle:
-                    w.submit(Request(self.ep.state.pose, self.ep.t_s, time.time()))
+                    w.submit(Request(self.ep.sim.ground_truth_pose(), self.ep.t_s, time.time()))
                 else:
                     self.dropped[kind] += 1
 
@@ -244,7 +244,7 @@ class MockPublisher:
     # ---- ground truth --------------------------------------------------------------------------
     def status(self) -> dict[str, Any]:
         now = time.monotonic()
-        x, y, yaw = self.ep.state.pose
+        x, y, yaw = self.ep.sim.ground_truth_pose()
         elapsed = 0.0 if self.started_at is None else now - self.started_at
         return {
             "scene": {
@@ -252,11 +252,12 @@ class MockPublisher:
                 "seed": self.scene.seed,
                 "start": list(self.scene.start),
                 "goal_xy": list(self.scene.goal_xy),
+                "goal_odom": [round(v, 4) for v in self.ep.goal_odom],
                 "route_length_m": round(self.scene.route_length_m, 2),
             },
             "t_s": round(self.ep.t_s, 3),
             "pose": {"x_m": round(x, 3), "y_m": round(y, 3), "yaw_rad": round(yaw, 4)},
-            "v_mps": round(self.ep.state.v_mps, 3),
+            "v_mps": round(self.ep.odometry().v_mps, 3),
             "distance_to_goal_m": round(self.ep.distance_to_goal_m, 3),
             "reached": self.reached_at_s is not None,
             "reached_at_s": None if self.reached_at_s is None else round(self.reached_at_s, 3),

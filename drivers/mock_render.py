@@ -10,6 +10,7 @@ while the previous one is still rendering rather than queueing it (latest wins, 
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import time
 from dataclasses import dataclass
@@ -127,10 +128,8 @@ class RenderWorker:
         return {"rendered": self.rendered, "mean_render_ms": round(1e3 * self.render_s_total / n, 1)}
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(BrokenPipeError, OSError):
             self._conn.send(None)
-        except (BrokenPipeError, OSError):
-            pass
         self._proc.join(timeout=2.0)
         if self._proc.is_alive():
             self._proc.terminate()

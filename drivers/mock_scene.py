@@ -20,7 +20,6 @@ from semnav.sim.classes import ClassTable
 from semnav.sim.world import World
 from semnav.sim.worldgen import generate_world
 
-
 EDGE_MARGIN_M = 5.0  # start and goal at least this far from the world's border [m]
 
 

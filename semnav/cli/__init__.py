@@ -14,12 +14,15 @@ from semnav.cli.common import add_config_args
 COMMAND_MODULES: list[str] = [
     "config_cmd",
     "dry_run",
+    "run",
+    "mock",
     "bench",
     "datagen",
     "recording",
     "replay",
     "train",
     "evaluate",
+    "eval",
     "models",
     "frame",
 ]

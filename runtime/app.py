@@ -1,0 +1,305 @@
+"""`semnav run`: the runtime process, wired to Zenoh (real robots, the mock, the dry run).
+
+    RuntimeApp(cfg, connect=[...]).build()  # segmenter + candidate source (model loads) first
+    await app.run(duration_s=None)          # until SIGINT/SIGTERM (or the duration, or a monitor)
+
+What it wires, in order:
+
+1. the segmenter and the candidate source (NaVAE checkpoint or arcs), before any transport, so a
+   missing checkpoint or CLIPSeg weights fail with one clear line and nothing half-open;
+2. the Zenoh session (the JSON5 file of `zenoh.session_config`, with the overrides), then on it:
+   the command sink (`cmd_vel`, real-time priority, express), the output sink (plan, candidate
+   set, cost image), the sensor source (one subscriber per input; `gt_classes` too when the
+   segmenter is the oracle), the control queryables (`semnav/status`, `semnav/prompts`,
+   `semnav/goal`) with the liveliness token, and the optional recording tap;
+3. `Runtime` and the `RealtimeScheduler` over its tasks; sd_notify READY once the loop runs, the
+   watchdog pinged from the loop.
+
+Shutdown (RELIABILITY #15), as scheduler shutdown hooks within `stop_timeout_s` (2 s): STOPPING,
+the control and sensor subscriptions closed, a zero command published, outputs closed, the
+recording finished; the session is closed in `finally` whatever happened.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from collections.abc import Awaitable, Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from drivers.zenoh_command import ZenohCommandSink
+from drivers.zenoh_control import ZenohControl
+from drivers.zenoh_outputs import ZenohOutputSink
+from drivers.zenoh_recording import RecordingTap
+from drivers.zenoh_sensors import DEFAULT_INPUTS, ZenohSensorSource
+from drivers.zenoh_session import open_session
+from runtime.assembly import Runtime
+from runtime.candidates import CandidateSource, make_source
+from runtime.clock import WallClock
+from runtime.realtime import RealtimeScheduler
+from runtime.sdnotify import Notifier
+from semnav.config.schema import RootConfig
+from semnav.log import get_logger
+from semnav.messages import GoalPose, GpsGoal
+from semnav.perception.segmenter import Segmenter, build_segmenter
+from semnav.sim.classes import ClassTable
+
+#: A coroutine run next to the tasks once they run (the dry run's progress monitor); when it
+#: returns, the runtime stops with the string it returned as the reason.
+Monitor = Callable[["RuntimeApp"], Awaitable[str | None]]
+
+STOP_TIMEOUT_S = 2.0
+ROTATE_NEVER_S = 1e9  # `--record FILE.mcap` writes one file
+
+
+class RuntimeApp:
+    def __init__(
+        self,
+        cfg: RootConfig,
+        *,
+        listen: Sequence[str] | None = None,
+        connect: Sequence[str] | None = None,
+        multicast_scouting: bool | None = None,
+        zenoh_extra: dict[str, Any] | None = None,
+        config_dir: str | Path | None = None,
+        record_path: str | Path | None = None,
+        segmenter: Segmenter | None = None,
+        source: CandidateSource | None = None,
+        seed: int = 0,
+        handle_signals: bool = True,
+    ):
+        self.cfg = cfg
+        self.listen, self.connect = listen, connect
+        self.multicast_scouting = multicast_scouting
+        self.zenoh_extra = zenoh_extra
+        self.config_dir = config_dir
+        self.record_path = Path(record_path) if record_path is not None else None
+        self.segmenter, self.source = segmenter, source
+        self.seed = seed
+        self.handle_signals = handle_signals
+        self.log = get_logger("runtime.app")
+        self.runtime: Runtime | None = None
+        self.scheduler: RealtimeScheduler | None = None
+        self.session: Any = None
+        self.sensors: ZenohSensorSource | None = None
+        self.command: ZenohCommandSink | None = None
+        self.outputs: ZenohOutputSink | None = None
+        self.control: ZenohControl | None = None
+        self.recorder: Any = None
+        self.tap: RecordingTap | None = None
+        self.notifier: Notifier | None = None
+        self.recording_files: list[Path] = []
+        self.stop_reason: str | None = None
+        self.shutdown_s: float | None = None  # request_stop -> session closed [s]
+        self._stop_requested_at: float | None = None
+
+    # ---- set-up --------------------------------------------------------------------------------
+    def build(self) -> RuntimeApp:
+        """Load the segmenter and the candidate source (raises with a clear message if missing)."""
+        if self.segmenter is None:
+            self.segmenter = build_segmenter(self.cfg.segmentation, ClassTable(self.cfg.sim))
+        if self.source is None:
+            self.source = make_source(
+                self.cfg, None if self.cfg.generator.device == "auto" else self.cfg.generator.device
+            )
+        return self
+
+    def inputs(self) -> tuple[str, ...]:
+        extra = ("gt_classes",) if self.cfg.segmentation.backend == "oracle" else ()
+        return (*DEFAULT_INPUTS, *extra)
+
+    def _wire(self, loop: asyncio.AbstractEventLoop) -> RealtimeScheduler:
+        cfg, z = self.cfg, self.cfg.zenoh
+        assert self.segmenter is not None and self.source is not None
+        self.session = open_session(
+            z,
+            self.config_dir,
+            listen=self.listen,
+            connect=self.connect,
+            multicast_scouting=self.multicast_scouting,
+            extra=self.zenoh_extra,
+        )
+        clock = WallClock()
+        self.command = ZenohCommandSink(self.session, z)
+        self.outputs = ZenohOutputSink(self.session, z)
+        rt = Runtime(cfg, clock, self.segmenter, self.source, self.command, self.outputs, seed=self.seed)
+        self.runtime = rt
+        if self.record_path is not None or cfg.recording.enabled:
+            self._start_recording(clock)
+        sched = RealtimeScheduler(
+            rt.tasks, clock, stop_timeout_s=STOP_TIMEOUT_S, handle_signals=self.handle_signals
+        )
+        self.scheduler = sched
+        rt.scheduler_status = sched.status
+        rt.driver_stats = self.driver_stats
+        self.sensors = ZenohSensorSource(self.session, z, self.inputs())
+        self.sensors.start(loop, rt.deliver)
+        self.control = ZenohControl(
+            self.session,
+            z,
+            loop,
+            status_fn=self.status,
+            get_prompts_fn=rt.prompts,
+            set_prompts_fn=rt.set_prompts,
+            get_goal_fn=self.goal,
+            set_goal_fn=rt.set_goal,
+        )
+        self.notifier = Notifier.from_env(unset=True)
+        sched.loop_hooks.append(self._on_loop_started)
+        sched.add_shutdown_hook(self._stop_inputs)
+        sched.add_shutdown_hook(self._zero_and_close_outputs)
+        sched.add_shutdown_hook(self._finish_recording)
+        return sched
+
+    def _start_recording(self, clock: WallClock) -> None:
+        from semnav.recording import Recorder
+
+        rc = self.cfg.recording
+        if self.record_path is not None:
+            self.record_path.parent.mkdir(parents=True, exist_ok=True)
+            self.recorder = Recorder.from_config(
+                rc,
+                clock,
+                **{
+                    "directory": self.record_path.parent,
+                    "rotate_s": ROTATE_NEVER_S,
+                    "prefix": f".{self.record_path.stem}",
+                },
+            )
+        else:
+            self.recorder = Recorder.from_config(rc, clock)
+        self.recorder.start()
+        self.tap = RecordingTap(self.session, self.cfg.zenoh, self.recorder)
+
+    # ---- snapshots for the control threads -------------------------------------------------------
+    def status(self) -> dict[str, Any]:
+        """The latest status (written by the status task on the loop); any thread."""
+        s = None if self.runtime is None else self.runtime.board["status"].value
+        return s if s is not None else {"mode": "starting"}
+
+    def goal(self) -> dict[str, Any] | None:
+        assert self.runtime is not None
+        b = self.runtime.board
+        gps = b["gps_goal"].latest()
+        odom = b["goal"].latest()
+        if gps is not None and (odom is None or gps.stamp > odom.stamp):
+            g: GpsGoal = gps.value
+            return {"lat": g.lat_deg, "lon": g.lon_deg}
+        if odom is not None:
+            p: GoalPose = odom.value
+            return {"x": p.x_m, "y": p.y_m, "frame": p.frame_id}
+        return None
+
+    def driver_stats(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if self.sensors is not None:
+            out["sensors"] = self.sensors.stats()
+        if self.command is not None:
+            out["cmd_vel"] = self.command.stats()
+        if self.outputs is not None:
+            out["outputs"] = self.outputs.stats()
+        if self.control is not None:
+            out["control"] = self.control.stats()
+        if self.recorder is not None:
+            out["recording"] = self.recorder.status()
+        return out
+
+    # ---- lifecycle -----------------------------------------------------------------------------
+    async def _on_loop_started(self) -> None:
+        assert self.notifier is not None
+        self.notifier.ready(f"semnav running: {len(self.runtime.tasks) if self.runtime else 0} tasks")
+        self.notifier.start_watchdog()
+        self.log.info(
+            "runtime ready",
+            inputs=self.sensors.keys if self.sensors else {},
+            control=self.control.keys if self.control else {},
+        )
+
+    async def _stop_inputs(self) -> None:
+        self._stop_requested_at = self._stop_requested_at or time.monotonic()
+        if self.notifier is not None:
+            self.notifier.stopping(f"stopping: {self.scheduler.stop_reason if self.scheduler else ''}")
+            await self.notifier.stop_watchdog()
+        if self.control is not None:
+            self.control.close()
+        if self.sensors is not None:
+            self.sensors.close()
+
+    async def _zero_and_close_outputs(self) -> None:
+        if self.command is not None:
+            self.command.close()  # publishes the zero command first
+        if self.outputs is not None:
+            self.outputs.close()
+
+    async def _finish_recording(self) -> None:
+        if self.tap is not None:
+            self.tap.close()
+        if self.recorder is not None:
+            await self.recorder.aclose(timeout_s=max(0.1, STOP_TIMEOUT_S - 0.5))
+
+    def request_stop(self, reason: str) -> None:
+        if self.scheduler is not None:
+            self._stop_requested_at = self._stop_requested_at or time.monotonic()
+            self.scheduler.request_stop(reason)
+
+    async def run(self, duration_s: float | None = None, monitor: Monitor | None = None) -> str:
+        """Run until a signal, `duration_s`, or `monitor` returns. Returns the stop reason."""
+        if self.segmenter is None or self.source is None:
+            self.build()
+        loop = asyncio.get_running_loop()
+        monitor_task: asyncio.Task[Any] | None = None
+        try:
+            sched = self._wire(loop)
+            if monitor is not None:
+
+                async def _monitor() -> None:
+                    reason = await monitor(self)
+                    self.request_stop(reason or "monitor finished")
+
+                async def _start_monitor() -> None:
+                    nonlocal monitor_task
+                    monitor_task = asyncio.create_task(_monitor(), name="monitor")
+
+                sched.loop_hooks.append(_start_monitor)
+            self.stop_reason = await sched.run(duration_s)
+        finally:
+            self._stop_requested_at = self._stop_requested_at or time.monotonic()
+            if monitor_task is not None and not monitor_task.done():
+                monitor_task.cancel()
+                with contextlib.suppress(asyncio.CancelledError, Exception):
+                    await monitor_task
+            self._close_all()
+            self.shutdown_s = time.monotonic() - self._stop_requested_at
+        self.log.info("runtime stopped", reason=self.stop_reason, shutdown_s=round(self.shutdown_s, 3))
+        return self.stop_reason or "stopped"
+
+    def _close_all(self) -> None:
+        """Idempotent: whatever the shutdown hooks did not reach (an exception during set-up)."""
+        for what in (self.control, self.sensors, self.command, self.outputs, self.tap):
+            if what is not None:
+                with contextlib.suppress(Exception):
+                    what.close()
+        if self.recorder is not None:
+            self.recorder.close(timeout_s=5.0)
+            self._place_recording()
+        if self.notifier is not None:
+            self.notifier.close()
+        if self.session is not None:
+            with contextlib.suppress(Exception):
+                self.session.close()
+            self.session = None
+
+    def _place_recording(self) -> None:
+        """`--record FILE.mcap`: the recorder's one file is renamed to FILE.mcap."""
+        files = [Path(p) for p in self.recorder.files]
+        if self.record_path is None or not files:
+            self.recording_files = files
+            return
+        if len(files) == 1:
+            files[0].replace(self.record_path)
+            self.recording_files = [self.record_path]
+        else:  # cannot happen with ROTATE_NEVER_S, unless the recorder reopened after an error
+            self.recording_files = files
+        self.log.info("recording written", files=[str(p) for p in self.recording_files])
