@@ -23,6 +23,7 @@ COMMAND_MODULES: list[str] = [
     "train",
     "evaluate",
     "eval",
+    "eval",
     "models",
     "frame",
 ]

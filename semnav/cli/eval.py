@@ -1,0 +1,139 @@
+"""`semnav eval`: closed-loop evaluation of the systems on held-out routes (the paper's tables),
+and `semnav eval prompts`: the prompt-variation experiment (Fig. 5)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+from semnav.cli.common import add_config_args, config_from_args
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "eval",
+        help="closed-loop evaluation: systems x routes x repeats, the paper's table (or: eval prompts)",
+        description="Run every system on held-out routes under the simulated clock and print the "
+        "paper's table (SR, FD, EPT, NTR, T_ratio, #RB, mean ± std; docs/METRICS.md). "
+        "'eval prompts' runs the prompt-variation experiment (grass cost, the sand class) instead.",
+    )
+    add_config_args(p)
+    p.add_argument("experiment", nargs="?", choices=["table", "prompts"], default="table")
+    p.add_argument("--systems", default=None, help="comma-separated systems (default: all)")
+    p.add_argument("--episodes", type=int, default=6, help="repeats per route (default 6)")
+    p.add_argument("--routes", type=int, default=5, help="routes (default 5)")
+    p.add_argument("--profile", default="unseen", help="world profile (default unseen)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the summary JSON here")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR", help="report, plots, per-episode JSONL")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (spawned)")
+    p.add_argument(
+        "--route-length",
+        type=float,
+        nargs=2,
+        default=(120.0, 240.0),
+        metavar=("MIN", "MAX"),
+        help="reference route length range [m] (default 120 240)",
+    )
+    p.add_argument("--world-size", type=float, default=None, metavar="M", help="override the world side [m]")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="episode time limit [sim s] (default: 4x the reference time, at least 60 s)",
+    )
+    p.add_argument("--no-plots", action="store_true", help="skip the pictures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--list", action="store_true", help="list the systems and exit")
+    p.set_defaults(func=run)
+
+
+def _commit() -> str:
+    try:
+        return (
+            subprocess.run(
+                ["git", "rev-parse", "--short", "HEAD"],
+                cwd=REPO_ROOT,
+                capture_output=True,
+                text=True,
+                timeout=5,
+            ).stdout.strip()
+            or "?"
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "?"
+
+
+def run(args: argparse.Namespace) -> int:
+    from semnav.eval.systems import SYSTEMS, missing_checkpoint, parse_systems
+
+    if args.list:
+        for s in SYSTEMS.values():
+            print(f"{s.name:<18} {s.doc}  {' '.join(s.overrides)}")
+        return 0
+    if args.episodes < 1 or args.routes < 1 or args.workers < 1:
+        print("eval: --episodes, --routes and --workers must be >= 1", file=sys.stderr)
+        return 2
+    cfg = config_from_args(args)
+    if args.experiment == "prompts":
+        from semnav.eval.prompts import run_prompts
+
+        return run_prompts(cfg, args, _commit())
+    try:
+        systems = parse_systems(args.systems)
+        cfg.sim.world_profile(args.profile)
+    except ValueError as exc:
+        print(f"eval: {exc}", file=sys.stderr)
+        return 2
+    missing = {s.name: m for s in systems if (m := missing_checkpoint(s, s.config(cfg), REPO_ROOT))}
+    if missing:
+        for name, path in missing.items():
+            print(
+                f"eval: system {name} needs the generator checkpoint {path}, which is missing "
+                "(train it, or --set generator.kind=arcs)",
+                file=sys.stderr,
+            )
+        return 2
+    from semnav.eval.report import write_outputs
+    from semnav.eval.routes import make_routes
+    from semnav.eval.runner import aggregate, format_table, make_jobs, run_jobs, summary_json
+
+    routes = make_routes(cfg, args.routes, args.profile, args.seed, tuple(args.route_length), args.world_size)
+    jobs = make_jobs([s.name for s in systems], len(routes), args.episodes, args.seed)
+    print(
+        f"eval: {len(systems)} systems x {len(routes)} routes x {args.episodes} repeats = {len(jobs)} "
+        f"episodes on {args.workers} worker(s); routes "
+        + ", ".join(f"{r.reference_length_m:.0f} m" for r in routes),
+        file=sys.stderr,
+    )
+    records = run_jobs(cfg, systems, routes, jobs, args.workers, args.timeout, progress=not args.no_progress)
+    agg = aggregate(records, [s.name for s in systems])
+    summary = summary_json(agg, args.profile, args.seed)
+    print(format_table(agg))
+    for r in records:
+        if r.error:
+            print(f"eval: {r.system} {r.route}#{r.repeat} failed: {r.error}", file=sys.stderr)
+    walls = [r.wall_s / max(r.metrics["time_s"], 1e-9) for r in records if r.error is None]
+    if walls:
+        print(f"wall time per simulated second: {sum(walls) / len(walls):.2f} (per worker)", file=sys.stderr)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(summary, indent=2) + "\n")
+    if args.out is not None:
+        meta = {
+            "profile": args.profile,
+            "seed": args.seed,
+            "episodes": args.episodes,
+            "command": "semnav " + " ".join(sys.argv[1:]),
+            "commit": _commit(),
+        }
+        files = write_outputs(cfg, routes, records, agg, summary, meta, args.out, plots=not args.no_plots)
+        print(f"wrote {files['report']}", file=sys.stderr)
+    return 1 if any(r.error for r in records) else 0

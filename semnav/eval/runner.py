@@ -1,0 +1,226 @@
+"""`semnav eval`'s engine: episodes x seeds in worker processes, aggregation, table, JSON, report.
+
+Jobs are (system, route, repeat); the episode seed is `seed * 10_000 + route * 100 + repeat`, the
+same for every system, so systems meet the same odometry noise, people and segmentation noise.
+Workers are spawned (`multiprocessing` "spawn": no forked torch state) with one torch thread each;
+`workers=1` runs in this process.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing as mp
+import sys
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from semnav.config.loader import with_overrides
+from semnav.config.schema import RootConfig
+from semnav.eval.episodes import EpisodeRecord, run_job
+from semnav.eval.routes import Route
+from semnav.eval.systems import System
+
+# Aggregated columns: (JSON key, per-episode metric, how to reduce, table header, table scale).
+METRIC_COLUMNS = (
+    ("SR", "success", "all", "SR", 1.0),
+    ("FD", "fd_m", "all", "FD (m)", 1.0),
+    ("EPT", "ept", "all", "EPT %", 100.0),
+    ("NTR", "ntr", "all", "NTR %", 100.0),
+    ("T_ratio", "t_ratio", "success", "T_ratio", 1.0),
+    ("RB", "recoveries", "all", "#RB", 1.0),
+    ("collisions", "collisions", "all", "coll.", 1.0),
+)
+
+
+@dataclass(frozen=True)
+class Job:
+    system: str
+    route_index: int
+    repeat: int
+    seed: int
+
+
+def episode_seed(seed: int, route_index: int, repeat: int) -> int:
+    return seed * 10_000 + route_index * 100 + repeat
+
+
+def make_jobs(systems: Sequence[str], n_routes: int, episodes: int, seed: int) -> list[Job]:
+    return [
+        Job(s, r, k, episode_seed(seed, r, k))
+        for r in range(n_routes)
+        for k in range(episodes)
+        for s in systems
+    ]
+
+
+# ---- workers --------------------------------------------------------------------------------------
+_W: dict[str, Any] = {}
+
+
+def _init_worker(
+    cfg_json: str, systems: dict[str, System], routes: list[Route], timeout_s: float | None, log_level: str
+) -> None:
+    import torch
+
+    from semnav.config.schema import LoggingConfig
+    from semnav.log import configure_logging
+
+    torch.set_num_threads(1)
+    configure_logging(LoggingConfig(level=log_level))  # type: ignore[arg-type]
+    _W.update(
+        cfg=RootConfig.model_validate_json(cfg_json), systems=systems, routes=routes, timeout_s=timeout_s
+    )
+
+
+def _run(job: Job) -> EpisodeRecord:
+    route = _W["routes"][job.route_index]
+    try:
+        system = _W["systems"][job.system]
+        return run_job(_W["cfg"], system, route, job.route_index, job.repeat, job.seed, _W["timeout_s"])
+    except Exception as exc:  # one broken episode must not lose the others; it is reported
+        return EpisodeRecord(
+            job.system,
+            route.name,
+            job.route_index,
+            job.repeat,
+            job.seed,
+            {},
+            "error",
+            0.0,
+            np.zeros((0, 3)),
+            error=f"{type(exc).__name__}: {exc}",
+        )
+
+
+def worker_config(cfg: RootConfig) -> RootConfig:
+    """One thread per worker for every torch user (the generator and CLIPSeg)."""
+    return with_overrides(cfg, ["generator.threads=1", "segmentation.clipseg.threads=1"])
+
+
+def run_jobs(
+    cfg: RootConfig,
+    systems: Sequence[System],
+    routes: list[Route],
+    jobs: Sequence[Job],
+    workers: int = 1,
+    timeout_s: float | None = None,
+    progress: bool = True,
+    log_level: str = "warning",
+    on_record: Callable[[EpisodeRecord], None] | None = None,
+) -> list[EpisodeRecord]:
+    """Run every job; records come back in job order."""
+    from tqdm import tqdm
+
+    wcfg = worker_config(cfg)
+    args = (wcfg.model_dump_json(), {s.name: s for s in systems}, routes, timeout_s, log_level)
+    bar = tqdm(total=len(jobs), desc="episodes", unit="ep", disable=not progress, file=sys.stderr)
+    out: dict[int, EpisodeRecord] = {}
+
+    def done(i: int, rec: EpisodeRecord) -> None:
+        out[i] = rec
+        ok = rec.metrics.get("success")
+        bar.set_postfix_str(f"{rec.system} {rec.route}#{rec.repeat}: {rec.reason}{' ok' if ok else ''}")
+        bar.update(1)
+        if on_record is not None:
+            on_record(rec)
+
+    try:
+        if workers <= 1:
+            _init_worker(*args)
+            for i, job in enumerate(jobs):
+                done(i, _run(job))
+        else:
+            ctx = mp.get_context("spawn")
+            with ctx.Pool(workers, initializer=_init_worker, initargs=args, maxtasksperchild=None) as pool:
+                for i, rec in pool.imap_unordered(_indexed, list(enumerate(jobs))):
+                    done(i, rec)
+    finally:
+        bar.close()
+    return [out[i] for i in range(len(jobs))]
+
+
+def _indexed(item: tuple[int, Job]) -> tuple[int, EpisodeRecord]:
+    return item[0], _run(item[1])
+
+
+# ---- aggregation ----------------------------------------------------------------------------------
+def _values(records: Iterable[EpisodeRecord], key: str, reduce: str) -> np.ndarray:
+    rs = [r for r in records if r.error is None]
+    if reduce == "success":
+        rs = [r for r in rs if r.metrics["success"]]
+    v = np.array([float(r.metrics[key]) for r in rs], dtype=np.float64)
+    return v[np.isfinite(v)]
+
+
+def aggregate(records: Sequence[EpisodeRecord], systems: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Per system: mean and std of every column, plus episode, timeout and error counts."""
+    out: dict[str, dict[str, Any]] = {}
+    for s in systems:
+        rs = [r for r in records if r.system == s]
+        ok = [r for r in rs if r.error is None]
+        row: dict[str, Any] = {"episodes": len(ok), "errors": len(rs) - len(ok)}
+        for col, key, reduce, _, _ in METRIC_COLUMNS:
+            v = _values(ok, key, reduce)
+            row[col] = float(v.mean()) if v.size else math.nan
+            row[col + "_std"] = float(v.std()) if v.size else math.nan
+        row["timeouts"] = sum(bool(r.metrics["timeout"]) for r in ok)
+        row["wall_s_mean"] = float(np.mean([r.wall_s for r in ok])) if ok else math.nan
+        row["sim_s_mean"] = float(np.mean([r.metrics["time_s"] for r in ok])) if ok else math.nan
+        out[s] = row
+    return out
+
+
+def summary_json(agg: dict[str, dict[str, Any]], profile: str, seed: int) -> dict[str, Any]:
+    """The `--json` document: exactly the keys of issue 10 (NaN -> null)."""
+
+    def num(x: float) -> float | None:
+        return None if not math.isfinite(x) else round(float(x), 6)
+
+    keys = ("SR", "FD", "EPT", "NTR", "T_ratio", "RB", "collisions")
+    return {
+        "systems": {
+            name: {**{k: num(row[k]) for k in keys}, "episodes": int(row["episodes"])}
+            for name, row in agg.items()
+        },
+        "profile": profile,
+        "seed": int(seed),
+    }
+
+
+def format_table(agg: dict[str, dict[str, Any]], markdown: bool = False) -> str:
+    """The paper's table, mean ± std per system (SR as a fraction, EPT and NTR in %)."""
+    head = ["model", *[h for _, _, _, h, _ in METRIC_COLUMNS], "timeouts", "episodes"]
+    rows = []
+    for name, r in agg.items():
+        cells = [name]
+        for col, _, _, _, scale in METRIC_COLUMNS:
+            m, s = r[col], r[col + "_std"]
+            cells.append("-" if not math.isfinite(m) else f"{m * scale:.2f} ± {s * scale:.2f}")
+        cells += [str(r["timeouts"]), f"{r['episodes']}" + (f" (+{r['errors']} err)" if r["errors"] else "")]
+        rows.append(cells)
+    if markdown:
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        lines += ["| " + " | ".join(c) + " |" for c in rows]
+        return "\n".join(lines)
+    widths = [max(len(str(x[i])) for x in [head, *rows]) for i in range(len(head))]
+    fmt = "  ".join(f"{{:<{w}}}" if i == 0 else f"{{:>{w}}}" for i, w in enumerate(widths))
+    sep = "-" * (sum(widths) + 2 * (len(widths) - 1))
+    return "\n".join([fmt.format(*head), sep, *[fmt.format(*c) for c in rows]])
+
+
+def write_episodes(records: Sequence[EpisodeRecord], path: Path) -> Path:
+    with path.open("w") as f:
+        for r in records:
+            f.write(json.dumps(r.row(), default=_jsonable) + "\n")
+    return path
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return x.item()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
