@@ -23,7 +23,6 @@ COMMAND_MODULES: list[str] = [
     "train",
     "evaluate",
     "eval",
-    "eval",
     "models",
     "frame",
 ]
