@@ -21,6 +21,10 @@ How this module applies the equation
   atan(h / slope_baseline_m) > theta_max (h > 0.42 m at 25 deg). Behind the robot's start the
   ground is taken at z = 0 (the base frame's ground plane), and the robot's own footprint at the
   start counts as ground (the LiDAR does not see under the robot; any return there is the robot).
+* **Off-map tails.** With the ``free`` policy a path is sampled only up to the end of its last
+  segment that can touch the map (one whose two ends are not beyond the same edge): the rest is
+  unknown and can never collide. This skips the ~25% of samples past the map's far edge on 2 m/s
+  paths; a path that leaves the map and comes back is still sampled through its return.
 * **Unknown footprints** follow ``CollisionConfig.unknown``: ``free`` skips them and measures the
   next slope from the last known point, over the true distance; ``blocked`` makes them collide;
   ``blocked_beyond`` makes them collide only farther than ``range_m`` from the robot. Points off the
@@ -118,6 +122,31 @@ def _cummax_rows(a: NDArray[np.int32]) -> NDArray[np.int32]:
     return a
 
 
+def _sampled_length(
+    pts: NDArray[np.float64], cum: NDArray[np.float64], fmap: FootprintMap, cfg: CollisionConfig
+) -> float:
+    """Arc length [m] that must be sampled: every path's length, except that with the ``free`` policy a
+    path ends at its last segment that can touch the map (a segment whose two ends lie beyond the
+    same edge of the map cannot)."""
+    if cfg.unknown.mode != "free":
+        return float("inf")
+    x0, y0 = fmap.origin_m
+    n_x, n_y = fmap.z_max_m.shape
+    x1, y1 = x0 + n_x * fmap.resolution_m, y0 + n_y * fmap.resolution_m
+    x, y = pts[..., 0], pts[..., 1]  # (K, T+1)
+    a, b = slice(None, -1), slice(1, None)
+    off = (
+        ((x[:, a] < x0) & (x[:, b] < x0))
+        | ((x[:, a] >= x1) & (x[:, b] >= x1))
+        | ((y[:, a] < y0) & (y[:, b] < y0))
+        | ((y[:, a] >= y1) & (y[:, b] >= y1))
+    )  # (K, T) segment cannot touch the map
+    T = off.shape[1]
+    touching = ~off
+    last = np.where(touching.any(axis=1), T - 1 - np.argmax(touching[:, ::-1], axis=1), -1)  # (K,)
+    return float(cum[np.arange(len(last)), last + 1].max())
+
+
 def collision_filter(
     trajs_xy: ArrayLike,
     fmap: FootprintMap,
@@ -153,7 +182,9 @@ def collision_filter(
     np.cumsum(seg_len, axis=1, out=cum[:, 1:])  # (K, T+1) arc length at each path point [m]
     bad_wp |= cum[:, 1:] > MAX_PATH_LENGTH_M
     length = np.minimum(cum[:, -1], MAX_PATH_LENGTH_M)  # (K,)
-    S = int(np.floor(length.max() / step + 1e-9)) + 1  # samples at s = 0, step, 2 step, ...
+    # Samples at s = 0, step, 2 step, ... With the `free` policy, a path's tail beyond its last segment
+    # that can touch the map is unknown and can never collide, so it is not sampled.
+    S = int(np.floor(min(length.max(), _sampled_length(pts, cum, fmap, cfg)) / step + 1e-9)) + 1
 
     # --- resample every path each `step` of arc length, layout (S, K) --------------------------------
     # Segment of each sample: mark the first sample past each inner path point, then count the marks.
@@ -161,29 +192,47 @@ def collision_filter(
     marks = np.bincount((first_after * K + np.arange(K)[:, None]).ravel(), minlength=(S + 1) * K)
     idx_dtype = np.uint8 if T < 256 else np.int32
     seg_idx = np.cumsum(marks[: S * K].reshape(S, K).astype(idx_dtype), axis=0, dtype=idx_dtype)  # (S, K)
-    # On segment j, p(s) = a_j + s u_j with u_j its unit direction and a_j = p_j - cum_j u_j.
-    # Kept as (y, x) so that positions are directly a (col, row) map for cv2.remap.
+    # On segment j, p(s) = a_j + s u_j with u_j its unit direction and a_j = p_j - cum_j u_j. Both are
+    # taken in map-cell units, as (T, K) tables per component, and read per sample with cv2.remap
+    # (row = segment index, column = trajectory), so that p(s) is directly a remap map.
     inv_len = np.divide(1.0, seg_len, out=np.zeros_like(seg_len), where=seg_len > 0)
-    unit = seg * inv_len[..., None]  # (K, T, 2)
-    a = pts[:, :-1] - cum[:, :-1, None] * unit  # (K, T, 2)
+    unit = seg * inv_len[..., None]  # (K, T, 2) (x, y)
+    a = pts[:, :-1] - cum[:, :-1, None] * unit  # (K, T, 2) [m]
+    inv_res = 1.0 / fmap.resolution_m
+    x0, y0 = fmap.origin_m
+    tables = (
+        (a[..., 1] - y0) * inv_res,  # map column j <- y
+        (a[..., 0] - x0) * inv_res,  # map row i <- x
+        unit[..., 1] * inv_res,
+        unit[..., 0] * inv_res,
+    )
     cols = np.ascontiguousarray(np.broadcast_to(np.arange(K, dtype=np.float32), (S, K)))
     seg_rows = seg_idx.astype(np.float32)
-    a_s = _gather(np.ascontiguousarray(a[..., ::-1].transpose(1, 0, 2), np.float32), seg_rows, cols)
-    u_s = _gather(np.ascontiguousarray(unit[..., ::-1].transpose(1, 0, 2), np.float32), seg_rows, cols)
+    a_col, a_row, col, row = (
+        _gather(np.ascontiguousarray(t.T, np.float32), seg_rows, cols) for t in tables
+    )  # each (S, K)
     # Arc length of each sample, held at the path's end: samples past a shorter path's end sit on
     # its last waypoint and re-test it.
     s = np.minimum(np.arange(S, dtype=np.float32)[:, None] * np.float32(step), length.astype(np.float32))
-    yx = a_s + s[..., None] * u_s  # (S, K, 2) sample positions (y, x) [m]
+    np.multiply(col, s, out=col)  # sample position a + s u, in cells
+    np.add(col, a_col, out=col)
+    np.multiply(row, s, out=row)
+    np.add(row, a_row, out=row)
+    r2 = None
+    if cfg.unknown.mode == "blocked_beyond":  # squared distance from the robot [m^2]
+        xs = row * np.float32(fmap.resolution_m) + np.float32(x0)
+        ys = col * np.float32(fmap.resolution_m) + np.float32(y0)
+        r2 = xs * xs + ys * ys
+    np.floor(col, out=col)  # (S, K) map cell (i = row, j = col) of each sample
+    np.floor(row, out=row)
 
     # --- footprint max at every sample (NaN = unknown or off the map) --------------------------------
-    y0x0 = np.array(fmap.origin_m[::-1], np.float32)
-    cell = np.floor((yx - y0x0) * np.float32(1.0 / fmap.resolution_m))  # (S, K, 2) (col j, row i)
     # z has m rows of ground (z = 0) behind the start: the robot stands on the ground plane there.
     z = np.zeros((m + S, K), np.float32)  # (m+S, K)
     cv2.remap(
         fmap.z_max_m,
-        cell,
-        None,
+        col,
+        row,
         cv2.INTER_NEAREST,
         dst=z[m:],
         borderMode=cv2.BORDER_CONSTANT,
@@ -204,8 +253,7 @@ def collision_filter(
     steep = rise > tan_max * d_ref  # (S, K)
     if cfg.unknown.mode == "blocked":
         steep |= ~known[m:]
-    elif cfg.unknown.mode == "blocked_beyond":
-        r2 = np.einsum("skc,skc->sk", yx, yx)
+    elif r2 is not None:
         steep |= ~known[m:] & (r2 > np.float32(cfg.unknown.range_m**2))
 
     # --- outputs per trajectory ----------------------------------------------------------------------
