@@ -31,7 +31,7 @@ from semnav.perception.segmenter import build_segmenter
 from semnav.recording import Recorder
 from semnav.replay.recorded_config import METADATA_NAME, recording_metadata
 from semnav.replay.runner import ReplayClock
-from semnav.replay.topics import input_topics, output_topics, topic_of
+from semnav.replay.topics import input_topics, output_topics
 from semnav.sim.classes import ClassTable
 from semnav.sim.episode import SimEpisode
 from semnav.sim.world import World
@@ -54,14 +54,7 @@ class _Recording:
 
     def __init__(self, cfg: RootConfig, rec: Recorder, clock: SimClock):
         self.cfg, self.rec, self.clock = cfg, rec, clock
-        topics = input_topics(cfg)
-        compressed = cfg.zenoh.camera_transport == "compressed"
-        camera_key = cfg.zenoh.keys.camera_compressed if compressed else cfg.zenoh.keys.camera
-        self.inputs = {
-            row.name: row
-            for row in topics.values()
-            if row.name != "camera" or row.topic == topic_of(cfg, camera_key)
-        }
+        self.inputs = {row.name: row for row in input_topics(cfg).values()}
         self.outputs = output_topics(cfg)
         self.max_cost = max(c.cost for c in cfg.segmentation.classes)
         self.messages = 0

@@ -33,7 +33,11 @@ def topic_of(cfg: RootConfig, key: str) -> str:
 
 
 def input_topics(cfg: RootConfig) -> dict[str, InputTopic]:
-    """Topic -> input, for every input the runtime takes (both camera transports are accepted)."""
+    """Topic -> input, for every input the runtime takes.
+
+    The camera is read from one transport, `zenoh.camera_transport`, as the live driver subscribes
+    to one: a recording that holds both would otherwise deliver every frame twice.
+    """
     k = cfg.zenoh.keys
     z = cfg.zenoh
     max_bytes = z.max_payload_bytes
@@ -41,14 +45,15 @@ def input_topics(cfg: RootConfig) -> dict[str, InputTopic]:
         InputTopic(
             "lidar", topic_of(cfg, k.lidar), rc.POINTCLOUD2, rc.decode_pointcloud2, rc.encode_pointcloud2
         ),
-        InputTopic("camera", topic_of(cfg, k.camera), rc.IMAGE, rc.decode_image, rc.encode_image),
         InputTopic(
             "camera",
             topic_of(cfg, k.camera_compressed),
             rc.COMPRESSED_IMAGE,
             rc.decode_compressed_image,
             rc.encode_compressed_image,
-        ),
+        )
+        if z.camera_transport == "compressed"
+        else InputTopic("camera", topic_of(cfg, k.camera), rc.IMAGE, rc.decode_image, rc.encode_image),
         InputTopic(
             "camera_info",
             topic_of(cfg, k.camera_info),

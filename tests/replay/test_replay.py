@@ -194,7 +194,7 @@ def test_recorded_config_round_trip() -> None:
 
 
 def test_undecodable_inputs_are_counted_not_raised(tmp_path: Path) -> None:
-    from semnav.messages import GoalPose, Odometry, VelocityCommand
+    from semnav.messages import CameraImage, GoalPose, Odometry, VelocityCommand
 
     cfg = load_config(None, CONFIG_SETS)
     with Recorder(tmp_path, metadata=recording_metadata(cfg)) as rec:
@@ -203,10 +203,13 @@ def test_undecodable_inputs_are_counted_not_raised(tmp_path: Path) -> None:
             o = rc.encode_odometry(Odometry(0.0, 0.0, 0.0, 0.0, 0.0, i * 0.02))
             rec.write("odometry/filtered", rc.ODOMETRY, o[:-7] if i == 4 else o, EPOCH0_NS + i * 20_000_000)
         rec.write("somebody/else", rc.TWIST, rc.encode_twist(VelocityCommand(0.0, 0.0)), EPOCH0_NS + 1)
+        # the config reads the compressed camera: the raw transport is not delivered (as live)
+        raw = rc.encode_image(CameraImage(np.zeros((120, 160, 3), np.uint8), 0.0))
+        rec.write("camera/image_raw", rc.IMAGE, raw, EPOCH0_NS + 2)
     out, stats = replay(tmp_path, cfg)
     assert stats.delivered == {"goal": 1, "odom": 9}
     assert stats.undecodable == {"odom/cdr": 1}
-    assert stats.other_topics == {"/somebody/else": 1}
+    assert stats.other_topics == {"/camera/image_raw": 1, "/somebody/else": 1}
     assert out.meta["final_status"]["inputs"]["rejected"] == {"odom": {"cdr": 1}}
     assert all(v == 0.0 for v, _ in out.cmd_vw)  # no LiDAR: the gate holds the robot
 
