@@ -159,14 +159,15 @@ class RuntimeApp:
         rc = self.cfg.recording
         if self.record_path is not None:
             self.record_path.parent.mkdir(parents=True, exist_ok=True)
-            self.recorder = Recorder.from_config(
-                rc,
-                clock,
-                **{
-                    "directory": self.record_path.parent,
-                    "rotate_s": ROTATE_NEVER_S,
-                    "prefix": f".{self.record_path.stem}",
-                },
+            self.recorder = Recorder(
+                self.record_path.parent,
+                chunk_size_bytes=rc.chunk_size_bytes,
+                chunk_max_s=rc.chunk_max_s,
+                rotate_s=ROTATE_NEVER_S,
+                clock=clock,
+                compression=rc.compression,
+                queue_max_bytes=rc.queue_max_bytes,
+                prefix=f".{self.record_path.stem}",
             )
         else:
             self.recorder = Recorder.from_config(rc, clock)

@@ -29,8 +29,20 @@ from semnav import messages as m
 from semnav.config.schema import RootConfig
 from semnav.perception.segmenter import Segmenter
 
+
+def _usable_cloud(cloud: m.PointCloud) -> m.PointCloud:
+    """The codec's checks, plus: a cloud without a single finite point is no observation."""
+    cloud = m.validate_cloud(cloud)
+    p = cloud.points
+    if p.shape[0] == 0:
+        raise m.MessageError("empty", "cloud has no points")
+    if not np.isfinite(p[:, :3]).all(axis=1).any():
+        raise m.MessageError("nan", f"none of the {p.shape[0]} points is finite")
+    return cloud
+
+
 VALIDATORS: dict[str, Callable[[Any], Any]] = {
-    "lidar": m.validate_cloud,
+    "lidar": _usable_cloud,
     "camera": m.validate_image,
     "odom": m.validate_odometry,
     "goal": m.validate_goal,

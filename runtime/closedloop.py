@@ -55,6 +55,131 @@ class EpisodeResult:
         }
 
 
+class ClosedLoop:
+    """The runtime tasks and the simulated robot under one discrete-event scheduler.
+
+    `run(dt)` advances simulated time; between calls a test may inject faults (deliver bad
+    messages, freeze a task by raising its modelled latency) and look at the board. `result()`
+    summarises the episode. `run_episode` is the one-call form used by evaluation.
+    """
+
+    def __init__(
+        self,
+        cfg: RootConfig,
+        world: World,
+        start: tuple[float, float, float],
+        goal_xy: tuple[float, float],
+        timeout_s: float = 300.0,
+        seed: int = 0,
+        segmenter: Segmenter | None = None,
+        source: CandidateSource | None = None,
+        faults: dict[str, Any] | None = None,
+        sensor_hz: dict[str, float] | None = None,
+        keep_candidates: bool = False,
+        record_commands: bool = False,
+    ):
+        self.cfg = cfg
+        self.clock = SimClock()
+        seg = segmenter or build_segmenter(cfg.segmentation, ClassTable(cfg.sim))
+        src = source or make_source(cfg)
+        self.rt = Runtime(cfg, self.clock, seg, src, seed=seed)
+        self.ep = SimEpisode(cfg, world, start, goal_xy, seed=seed)
+        # Render a sensor only as often as a task reads it: the observation task takes the latest
+        # cloud at its rate, segmentation the latest image at its rate. The sim task runs first at
+        # each tick, so a frame rendered at t is the one the reader snapshots at t. `sensor_hz`
+        # overrides this (e.g. the real sensor rates, to exercise dropped frames).
+        hz = {
+            "lidar": min(cfg.rates.inputs.lidar.rate_hz, cfg.rates.tasks.observation_hz),
+            "camera": min(cfg.rates.inputs.camera.rate_hz, cfg.rates.tasks.segmentation_hz),
+            **(sensor_hz or {}),
+        }
+        self.sim_task = SimWorldTask(
+            self.ep,
+            self.rt.board,
+            self.rt.deliver,
+            physics_hz=cfg.rates.tasks.planner_hz,
+            lidar_hz=hz["lidar"],
+            camera_hz=hz["camera"],
+            odom_hz=cfg.rates.inputs.odom.rate_hz,
+            stop=self._stop,
+            timeout_s=timeout_s,
+            faults=faults,
+            record_commands=record_commands,
+        )
+        self.sched = SimScheduler(
+            [self.sim_task, *self.rt.tasks], clock=self.clock, latency_mode=cfg.latency.mode
+        )
+        self.rt.scheduler_status = self.sched.status
+        self.keep_candidates = keep_candidates
+        self.plans: list[np.ndarray] = []
+        self.gen_wps: list[np.ndarray] = []
+        self._seen_plan = 0
+        self._seen_cands = 0
+        self._closed = False
+
+    def _stop(self, reason: str) -> None:
+        self.sched.request_stop(reason)
+
+    @property
+    def stop_reason(self) -> str | None:
+        return self.sched.stop_reason
+
+    @property
+    def commands(self) -> np.ndarray:
+        """(N, 3) t, v, w of every command the simulated robot applied (with `record_commands`)."""
+        return np.asarray(self.sim_task.applied, dtype=np.float64).reshape(-1, 3)
+
+    def run(self, duration_s: float, step_s: float = 1.0) -> str | None:
+        """Advance up to `duration_s` simulated seconds; stops early on goal, collision or timeout."""
+        end = self.clock.now() + duration_s
+        while self.sched.stop_reason is None and self.clock.now() < end - 1e-9:
+            self.sched.run(min(step_s, end - self.clock.now()))
+            self._collect()
+        return self.sched.stop_reason
+
+    def run_to_end(self) -> str:
+        while self.sched.stop_reason is None:
+            self.run(60.0)
+        return self.sched.stop_reason or "stopped"
+
+    def _collect(self) -> None:
+        ps = self.rt.board["plan"].latest()
+        if ps is not None and ps.seq != self._seen_plan:
+            self._seen_plan = ps.seq
+            if not self.plans or not np.array_equal(self.plans[-1], ps.value.waypoints_odom):
+                self.plans.append(ps.value.waypoints_odom.copy())
+        cs = self.rt.board["candidates"].latest()
+        if self.keep_candidates and cs is not None and cs.seq != self._seen_cands:
+            self._seen_cands = cs.seq
+            self.gen_wps.append(cs.value.trajs_odom.reshape(-1, 2).copy())
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self.sched.shutdown()
+
+    def result(self) -> EpisodeResult:
+        self.close()
+        reason = self.sched.stop_reason or "stopped"
+        gs = self.rt.board["goal_state"].value
+        rt, ep = self.rt, self.ep
+        return EpisodeResult(
+            reached=reason == "goal reached" and gs is not None and gs.reached,
+            reason=reason,
+            time_s=self.clock.now(),
+            distance_to_goal_m=ep.distance_to_goal_m,
+            path_length_m=ep.log.path_length_m,
+            collisions=ep.log.collisions,
+            recoveries=rt.generator.recoveries,
+            switches=rt.switches,
+            commands=rt.control.commands,
+            path=ep.executed_path(),
+            plans=self.plans,
+            generated_waypoints=self.gen_wps,
+            status=rt.collect_status(self.clock.now()),
+        )
+
+
 def run_episode(
     cfg: RootConfig,
     world: World,
@@ -68,66 +193,9 @@ def run_episode(
     sensor_hz: dict[str, float] | None = None,
     keep_candidates: bool = False,
 ) -> EpisodeResult:
-    clock = SimClock()
-    seg = segmenter or build_segmenter(cfg.segmentation, ClassTable(cfg.sim))
-    src = source or make_source(cfg)
-    rt = Runtime(cfg, clock, seg, src, seed=seed)
-    ep = SimEpisode(cfg, world, start, goal_xy, seed=seed)
-    # Render a sensor only as often as a task reads it: the observation task takes the latest cloud
-    # at its rate, segmentation the latest image at its rate. The sim task runs first at each tick,
-    # so a frame rendered at t is the one the reader snapshots at t. `sensor_hz` overrides this
-    # (e.g. the real sensor rates, to exercise dropped frames).
-    hz = {
-        "lidar": min(cfg.rates.inputs.lidar.rate_hz, cfg.rates.tasks.observation_hz),
-        "camera": min(cfg.rates.inputs.camera.rate_hz, cfg.rates.tasks.segmentation_hz),
-        **(sensor_hz or {}),
-    }
-    sched: SimScheduler
-    sim_task = SimWorldTask(
-        ep,
-        rt.board,
-        rt.deliver,
-        physics_hz=cfg.rates.tasks.planner_hz,
-        lidar_hz=hz["lidar"],
-        camera_hz=hz["camera"],
-        odom_hz=cfg.rates.inputs.odom.rate_hz,
-        stop=lambda r: sched.request_stop(r),
-        timeout_s=timeout_s,
-        faults=faults,
+    """One closed-loop episode to its end (goal reached, collision or timeout)."""
+    loop = ClosedLoop(
+        cfg, world, start, goal_xy, timeout_s, seed, segmenter, source, faults, sensor_hz, keep_candidates
     )
-    sched = SimScheduler([sim_task, *rt.tasks], clock=clock, latency_mode=cfg.latency.mode)
-    rt.scheduler_status = sched.status
-    plans: list[np.ndarray] = []
-    gen_wps: list[np.ndarray] = []
-    seen_plan = 0
-    seen_cands = 0
-    step_s = 1.0
-    while sched.stop_reason is None:
-        sched.run(step_s)
-        ps = rt.board["plan"].latest()
-        if ps is not None and ps.seq != seen_plan:
-            seen_plan = ps.seq
-            if not plans or not np.array_equal(plans[-1], ps.value.waypoints_odom):
-                plans.append(ps.value.waypoints_odom.copy())
-        cs = rt.board["candidates"].latest()
-        if keep_candidates and cs is not None and cs.seq != seen_cands:
-            seen_cands = cs.seq
-            gen_wps.append(cs.value.trajs_odom.reshape(-1, 2).copy())
-    reason = sched.stop_reason or "stopped"
-    sched.shutdown()
-    gs = rt.board["goal_state"].value
-    return EpisodeResult(
-        reached=reason == "goal reached" and gs is not None and gs.reached,
-        reason=reason,
-        time_s=clock.now(),
-        distance_to_goal_m=ep.distance_to_goal_m,
-        path_length_m=ep.log.path_length_m,
-        collisions=ep.log.collisions,
-        recoveries=rt.generator.recoveries,
-        switches=rt.switches,
-        commands=rt.control.commands,
-        path=ep.executed_path(),
-        plans=plans,
-        generated_waypoints=gen_wps,
-        status=rt.collect_status(clock.now()),
-    )
+    loop.run_to_end()
+    return loop.result()

@@ -17,7 +17,7 @@ from runtime.task import Task
 from runtime.tasks.generator import recost_plan
 from semnav.camera import CameraModel
 from semnav.config.schema import RootConfig
-from semnav.selection.collision import footprint_max_map
+from semnav.selection.collision import collision_filter, footprint_max_map
 from semnav.selection.scoring import score_candidates, select
 from semnav.selection.switching import decide
 
@@ -55,7 +55,14 @@ class ReevaluationTask(Task):
         elev: ElevationState | None
         fmap = footprint_max_map(elev.map, self.cfg.robot.footprint_m) if elev is not None else None
         current = recost_plan(plan, cimg.pose, self.camera, cimg.cost, goal_odom, elev, fmap, self.cfg)
-        ok = np.flatnonzero(cands.feasible)
+        feasible = cands.feasible.copy()
+        if fmap is not None and elev is not None and feasible.any():
+            # The set was filtered on an older elevation map: what was out of sight then may block
+            # a candidate now (Eq. filtro-col on the newest map, as for the executing plan).
+            idx = np.flatnonzero(feasible)
+            col = collision_filter(elev.pose.to_base(cands.trajs_odom[idx]), fmap, self.cfg.collision)
+            feasible[idx] = col.feasible
+        ok = np.flatnonzero(feasible)
         if len(ok) == 0:
             return current, None, plan_in
         trajs_ref = cimg.pose.to_base(cands.trajs_odom[ok])

@@ -11,6 +11,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from runtime.task import Task
 from semnav.messages import CameraImage, ClassImage, GoalPose, Odometry, PointCloud
 from semnav.sim.episode import SimEpisode
@@ -31,6 +33,7 @@ class SimWorldTask(Task):
         stop: Callable[[str], None] | None = None,
         timeout_s: float | None = None,
         faults: dict[str, Any] | None = None,
+        record_commands: bool = False,
     ):
         super().__init__(rate_hz=physics_hz)
         self.ep = episode
@@ -41,34 +44,49 @@ class SimWorldTask(Task):
         self.periods = {"lidar": 1.0 / lidar_hz, "camera": 1.0 / camera_hz, "odom": 1.0 / odom_hz}
         self._next = {k: 0.0 for k in self.periods}
         self._last_t: float | None = None
-        # Fault injection for tests: {"odom": (t_from, t_to)} silences a stream over an interval.
-        self.faults = faults or {}
+        # Fault injection: {stream: (t_from, t_to)} silences a stream over [t_from, t_to);
+        # {stream: (t_from, t_to, "nan")} sends it with NaN fields instead, and
+        # {"lidar": (t_from, t_to, "empty")} sends empty clouds (streams: odom, lidar, camera).
+        self.faults = {
+            k: (float(v[0]), float(v[1]), v[2] if len(v) > 2 else "drop") for k, v in (faults or {}).items()
+        }
         self.goal_sent = False
+        self.record_commands = record_commands
+        self.applied: list[tuple[float, float, float]] = []  # (t, v, w) applied to the robot
 
-    def _silenced(self, name: str, now: float) -> bool:
-        win = self.faults.get(name)
-        return win is not None and win[0] <= now < win[1]
+    def _fault(self, name: str, now: float) -> str | None:
+        f = self.faults.get(name)
+        return f[2] if f is not None and f[0] <= now < f[1] else None
 
     def step(self, now: float) -> None:
         if self._last_t is not None:
             cmd = self.board["command"].value
             v, w = (cmd.v_mps, cmd.w_radps) if cmd is not None else (0.0, 0.0)
             self.ep.step(v, w, now - self._last_t)
+            if self.record_commands:
+                self.applied.append((now, v, w))
         self._last_t = now
         if not self.goal_sent:
             self.deliver("goal", GoalPose(*self.ep.goal_odom))
             self.goal_sent = True
         o = self.ep.odometry()
         due = {k: now >= self._next[k] - 1e-9 for k in self.periods}
-        if due["odom"] and not self._silenced("odom", now):
-            self.deliver("odom", Odometry(o.x_m, o.y_m, o.yaw_rad, o.v_mps, o.w_radps, now))
-        if due["lidar"] and not self._silenced("lidar", now):
-            scan = self.ep.lidar_scan()
-            self.deliver("lidar", PointCloud(scan.points, now, "base"))
-        if due["camera"] and not self._silenced("camera", now):
+        nan = float("nan")
+        if due["odom"] and (f := self._fault("odom", now)) != "drop":
+            x = nan if f == "nan" else o.x_m
+            self.deliver("odom", Odometry(x, o.y_m, o.yaw_rad, o.v_mps, o.w_radps, now))
+        if due["lidar"] and (f := self._fault("lidar", now)) != "drop":
+            if f == "empty":
+                pts = np.zeros((0, 4), np.float32)
+            else:
+                pts = self.ep.lidar_scan().points
+                if f == "nan":
+                    pts = np.full_like(pts, nan)
+            self.deliver("lidar", PointCloud(pts, now, "base"))
+        if due["camera"] and (f := self._fault("camera", now)) != "drop":
             frame = self.ep.camera_frame()
             self.deliver("gt_classes", ClassImage(frame.classes, now))
-            self.deliver("camera", CameraImage(frame.rgb, now))
+            self.deliver("camera", CameraImage(frame.rgb, now if f != "nan" else nan))
         for k, is_due in due.items():
             if is_due:
                 self._next[k] = max(self._next[k] + self.periods[k], now - 1e-9)

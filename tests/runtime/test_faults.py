@@ -1,0 +1,154 @@
+"""Fault injection against the real tasks under the simulated clock (RELIABILITY #1-#3, #5, #6).
+
+Each test drives the obstacle scene with the in-process simulator, injects one fault, and checks
+the command the robot actually received: when it reaches zero, how fast it decelerates, and that
+nothing non-finite ever reaches it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from runtime.closedloop import ClosedLoop
+from semnav.messages import GoalPose, Odometry
+from tests.runtime.helpers import assert_bounded_decel, fast_config, first_time_at_zero, ramp_time_s
+from tests.runtime.scenes import obstacle_world
+
+T_FAULT = 8.0  # by then the robot is driving at cruise speed
+
+
+def _loop(cfg, **kw) -> ClosedLoop:
+    w, start, goal = obstacle_world()
+    return ClosedLoop(cfg, w, start, goal, timeout_s=120.0, record_commands=True, **kw)
+
+
+def _speed_at(cmds: np.ndarray, t: float) -> float:
+    return float(cmds[cmds[:, 0] <= t][-1, 1])
+
+
+def _assert_all_finite(loop: ClosedLoop) -> None:
+    c = loop.commands
+    assert np.isfinite(c[:, 1:]).all()
+    assert all(t.errors == 0 for t in loop.sched.tasks), {t.name: t.errors for t in loop.sched.tasks}
+
+
+def test_odometry_stops_robot_ramps_within_limits() -> None:
+    cfg = fast_config()
+    loop = _loop(cfg, faults={"odom": (T_FAULT, math.inf)})
+    loop.run(T_FAULT + 8.0)
+    c = loop.commands
+    timeout = cfg.rates.inputs.odom.timeout_s
+    v0 = _speed_at(c, T_FAULT + timeout)  # the speed when the slot went stale
+    assert v0 > 0.3, "the robot should be moving when odometry stops"
+    t_zero = first_time_at_zero(c, T_FAULT)
+    # The slot goes stale after its timeout, then the ramp takes v0 / decel (or the yaw ramp).
+    ramp = ramp_time_s(c, T_FAULT + timeout, cfg.safety.decel_mps2, cfg.safety.yaw_decel_radps2)
+    assert t_zero <= T_FAULT + timeout + ramp + 0.1
+    assert t_zero >= T_FAULT + timeout + 0.9 * v0 / cfg.safety.decel_mps2  # a ramp, not a step
+    assert_bounded_decel(c, cfg.safety.decel_mps2, T_FAULT + timeout, T_FAULT + 8.0)
+    assert np.all(np.abs(c[c[:, 0] > t_zero, 1:]) < 1e-9), "it stays stopped"
+    st = loop.rt.control.status()
+    assert st["stop_reason"].startswith("stale input") and "odom" in st["stop_reason"]
+    assert st["stops"].get(st["stop_reason"]) == 1, "logged once per stale episode"
+    _assert_all_finite(loop)
+
+
+def test_odometry_returns_and_robot_drives_again() -> None:
+    loop = _loop(fast_config(), faults={"odom": (T_FAULT, T_FAULT + 3.0)})
+    loop.run(T_FAULT + 8.0)
+    c = loop.commands
+    assert first_time_at_zero(c, T_FAULT) < T_FAULT + 3.0 + 0.05 or _speed_at(c, T_FAULT + 3.0) < 0.5
+    assert _speed_at(c, T_FAULT + 8.0) > 0.3, "motion resumes once odometry is fresh again"
+    assert loop.rt.control.status()["stop_reason"] == ""
+
+
+def test_frozen_generator_stops_robot_after_plan_timeout() -> None:
+    cfg = fast_config()
+    loop = _loop(cfg)
+    loop.run(T_FAULT)
+    loop.rt.generator.latency_s = 1e9  # the next inference never returns (a hung worker)
+    last_write = loop.rt.board["candidates"].latest().stamp
+    loop.run(12.0)
+    c = loop.commands
+    t_stale = last_write + cfg.safety.plan_timeout_s
+    t_zero = first_time_at_zero(c, T_FAULT)
+    assert t_zero >= t_stale - 0.05  # the plan is followed until it is stale
+    assert (
+        t_zero <= t_stale + ramp_time_s(c, t_stale, cfg.safety.decel_mps2, cfg.safety.yaw_decel_radps2) + 0.1
+    )
+    assert_bounded_decel(c, cfg.safety.decel_mps2, t_stale, T_FAULT + 12.0)
+    assert loop.rt.control.status()["stop_reason"] == "stale plan"
+    # Control never starved: the 50 Hz loop kept its rate while the generator hung.
+    planner = loop.sched.status()["planner"]
+    assert planner["steps"] >= int((T_FAULT + 12.0) * cfg.rates.tasks.planner_hz) - 1
+    _assert_all_finite(loop)
+
+
+def test_segmentation_five_times_slower_does_not_starve_control() -> None:
+    base = fast_config()
+    slow = fast_config(f"latency.segmentation_s={5 * base.latency.segmentation_s}")
+    loop = _loop(slow)
+    loop.run(30.0)
+    st = loop.sched.status()
+    assert st["planner"]["steps"] >= 30 * 50 - 1 and st["planner"]["overruns"] == 0
+    # At most one frame per (5x) latency: 2 s instead of 0.4 s.
+    assert st["segmentation"]["frames"] <= 30.0 / (5 * base.latency.segmentation_s) + 1
+    assert st["segmentation"]["frames"] >= 10
+    # The generator works with the older cost image, projected from the pose it was taken at.
+    assert loop.rt.control.status()["stops"].get("stale plan", 0) == 0
+    assert loop.ep.log.path_length_m > 15.0, "the robot kept driving"
+    _assert_all_finite(loop)
+
+
+@pytest.mark.parametrize("stream", ["odom", "lidar"])
+def test_nan_input_is_rejected_counted_and_never_commanded(stream: str) -> None:
+    loop = _loop(fast_config(), faults={stream: (T_FAULT, T_FAULT + 2.0, "nan")})
+    loop.run(T_FAULT + 6.0)
+    rejected = loop.rt.counters.stats()["rejected"][stream]
+    assert rejected.get("nan", 0) >= (2.0 * 50 if stream == "odom" else 2.0 * 10) - 2, rejected
+    # Two seconds without a usable input: the robot was stopped for it, never fed a NaN.
+    assert any(stream in r for r in loop.rt.control.status()["stops"]), loop.rt.control.status()
+    _assert_all_finite(loop)
+
+
+def test_nan_goal_is_rejected_and_the_goal_kept() -> None:
+    loop = _loop(fast_config())
+    loop.run(T_FAULT)
+    before = loop.rt.board["goal"].value
+    errors = loop.rt.set_goal(GoalPose(float("nan"), 1.0))
+    assert errors and "not finite" in errors[0], errors
+    loop.rt.deliver("goal", GoalPose(3.0, float("inf")))
+    assert loop.rt.board["goal"].value == before
+    loop.run(4.0)
+    assert loop.commands[-1, 1] > 0.3, "still driving to the old goal"
+    _assert_all_finite(loop)
+
+
+def test_single_nan_pose_between_good_ones_changes_nothing() -> None:
+    loop = _loop(fast_config())
+    loop.run(T_FAULT)
+    loop.rt.deliver("odom", Odometry(float("nan"), 0.0, 0.0, 0.0, 0.0, T_FAULT))
+    loop.run(2.0)
+    assert loop.rt.control.status()["stop_reason"] == ""
+    _assert_all_finite(loop)
+
+
+def test_empty_clouds_are_rejected_and_stop_the_robot_when_lidar_goes_stale() -> None:
+    cfg = fast_config()
+    loop = _loop(cfg, faults={"lidar": (T_FAULT, T_FAULT + 5.0, "empty")})
+    loop.run(T_FAULT + 5.0)
+    c = loop.commands
+    t_zero = first_time_at_zero(c, T_FAULT)
+    t_stale = T_FAULT + cfg.rates.inputs.lidar.timeout_s
+    assert (
+        t_zero <= t_stale + ramp_time_s(c, t_stale, cfg.safety.decel_mps2, cfg.safety.yaw_decel_radps2) + 0.1
+    )
+    assert_bounded_decel(c, cfg.safety.decel_mps2, t_stale, T_FAULT + 5.0)
+    assert "lidar" in loop.rt.control.status()["stop_reason"]
+    assert loop.rt.counters.stats()["rejected"]["lidar"].get("empty", 0) >= 5.0 * 10 - 2
+    loop.run(6.0)
+    assert _speed_at(loop.commands, T_FAULT + 11.0) > 0.3, "it drives on once clouds are back"
+    _assert_all_finite(loop)
