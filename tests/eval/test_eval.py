@@ -1,0 +1,78 @@
+"""`semnav eval` end to end on a tiny world (two short episodes), and the odom -> world placement."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from semnav.cli import main
+from semnav.eval.episodes import odom_to_world
+from semnav.eval.systems import parse_systems
+from semnav.geometry import Pose2D
+
+
+def test_odom_to_world_undoes_start_frame_and_yaw_drift() -> None:
+    start = (10.0, 5.0, 0.5)
+    bias = 0.01  # odometry yaw drifts at 0.01 rad/s
+    ts = np.arange(0.0, 40.0, 0.1)
+    # True motion: straight along the start heading at 1 m/s.
+    path = np.stack([ts, 10 + ts * math.cos(0.5), 5 + ts * math.sin(0.5)], axis=1)
+    calls = []
+    for t in np.arange(2.0, 40.0, 2.0):
+        # Odometry integrates the same speed along a heading that drifts by bias * t, from (0, 0, 0).
+        yaw_o = bias * t
+        x_o = (math.sin(yaw_o) / bias) if bias else t
+        y_o = (1 - math.cos(yaw_o)) / bias
+        calls.append((float(t), Pose2D(x_o, y_o, yaw_o), np.array([[[2.0, 0.0]]])))  # 2 m ahead
+    out = odom_to_world(calls, path, start)
+    for (t, _, _), w in zip(calls, out, strict=True):
+        want = np.array([10 + (t + 2) * math.cos(0.5), 5 + (t + 2) * math.sin(0.5)])
+        assert np.allclose(w[0, 0], want, atol=0.05), (t, w[0, 0], want)
+
+
+def test_parse_systems() -> None:
+    assert [s.name for s in parse_systems("fixf,map-upper-bound")] == ["fixf", "map-upper-bound"]
+    assert len(parse_systems(None)) == 9
+    with pytest.raises(ValueError, match="unknown system"):
+        parse_systems("fixf,nope")
+
+
+def test_two_episode_eval(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    js = tmp_path / "eval.json"
+    rc = main(
+        [
+            "--set", "generator.kind=arcs",
+            "--set", "segmentation.backend=oracle",
+            "eval", "--systems", "sem-navae,straight-dwa", "--episodes", "1", "--routes", "1",
+            "--world-size", "50", "--route-length", "8", "14", "--timeout", "15",
+            "--seed", "3", "--json", str(js), "--out", str(tmp_path / "out"), "--no-progress",
+        ]
+    )  # fmt: skip
+    assert rc == 0
+    doc = json.loads(js.read_text())
+    assert set(doc) == {"systems", "profile", "seed"} and doc["profile"] == "unseen" and doc["seed"] == 3
+    assert set(doc["systems"]) == {"sem-navae", "straight-dwa"}
+    for row in doc["systems"].values():
+        assert set(row) == {"SR", "FD", "EPT", "NTR", "T_ratio", "RB", "collisions", "episodes"}
+        assert row["episodes"] == 1
+        for k in ("SR", "EPT", "NTR"):
+            assert 0.0 <= row[k] <= 1.0
+        assert row["FD"] >= 0.0
+    table = capsys.readouterr().out
+    assert "sem-navae" in table and "straight-dwa" in table and "±" in table
+    out = tmp_path / "out"
+    lines = (out / "episodes.jsonl").read_text().splitlines()
+    assert len(lines) == 2 and all(json.loads(x)["time_s"] <= 15.5 for x in lines)
+    assert (out / "route0_topdown.png").stat().st_size > 1000
+    assert (out / "fpv_sem-navae_route0.png").exists()
+    assert "| sem-navae |" in (out / "report.md").read_text()
+
+
+def test_eval_rejects_bad_input(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["eval", "--systems", "nope"]) == 2
+    assert "unknown system" in capsys.readouterr().err
+    assert main(["eval", "--episodes", "0"]) == 2
