@@ -1,6 +1,7 @@
 """`semnav evaluate generator`: offline metrics of a NaVAE checkpoint on a datagen directory.
 
     semnav evaluate generator --checkpoint DIR --data DIR [--json PATH] [--samples K]
+    semnav evaluate generator --baseline arcs --data DIR [--json PATH]
 
 Runs the real inference path (semnav.models.inference.NavaeGenerator: PointNet, I_seg, K prior
 samples in one batch, both filters) on every sample and reports:
@@ -11,6 +12,10 @@ samples in one batch, both filters) on every sample and reports:
   coverage                   fraction of ground-truth paths with a candidate ending within 1 m
   diversity_m                mean pairwise distance between the candidates' end points
   feasible_frac              fraction of candidates that pass both filters (accel_ok / seg_ok each)
+
+`--baseline arcs` scores the fixed arc fan (semnav.selection.arcs, the runtime's generator.kind=arcs)
+on the same data with the same metrics, so a checkpoint's figures have a reference; the arc fan has
+no filters, so its feasible_frac is 1.
 """
 
 from __future__ import annotations
@@ -29,7 +34,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("evaluate", help="offline evaluation")
     esub = p.add_subparsers(dest="what", metavar="WHAT", required=True)
     q = esub.add_parser("generator", help="NTR, min-ADE/FDE, coverage, diversity, feasibility of NaVAE")
-    q.add_argument("--checkpoint", required=True, type=Path)
+    q.add_argument("--checkpoint", type=Path, default=None, help="NaVAE checkpoint directory")
+    q.add_argument(
+        "--baseline",
+        choices=["arcs"],
+        default=None,
+        help="score the fixed arc fan instead of a checkpoint (same metrics, no filters)",
+    )
     q.add_argument("--data", required=True, type=Path)
     q.add_argument("--json", dest="json_path", type=Path, default=None)
     q.add_argument("--samples", type=int, default=None, help="K (default generator.samples)")
@@ -42,6 +53,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--png-sample", type=int, default=0, help="which sample --png draws")
     add_config_args(q)
     q.set_defaults(func=_run)
+
+
+class ArcFanBaseline:
+    """The arc fan (generator.kind=arcs) behind the generator's call signature, for evaluation."""
+
+    def __init__(self, cfg: Any, samples: int) -> None:
+        import dataclasses
+
+        import numpy as np
+
+        from semnav.models.inference import GeneratorSettings
+        from semnav.selection.pipeline import default_candidates
+
+        self.settings = dataclasses.replace(GeneratorSettings(), samples=samples, seg_filter=False)
+        self.trajectories_m = default_candidates(cfg, samples).astype(np.float32)  # (K, N_w, 2)
+        self._ones = np.ones(len(self.trajectories_m), dtype=bool)
+
+    def __call__(self, clouds: Any, states: Any, goal_polar: Any, seed: int | None = None) -> Any:
+        from types import SimpleNamespace
+
+        t = self.trajectories_m
+        ones = self._ones
+        return SimpleNamespace(
+            trajectories_m=t, feasible=ones, accel_ok=ones, seg_ok=ones, n_feasible=int(ones.sum())
+        )
 
 
 def evaluate_generator(
@@ -144,11 +180,19 @@ def _run(args: argparse.Namespace) -> int:
     settings = GeneratorSettings.from_config(cfg.generator, cfg.robot.height_m, cfg.elevation.canopy_factor)
     if args.samples:
         settings = dataclasses.replace(settings, samples=args.samples)
-    try:
-        gen = NavaeGenerator.from_checkpoint(args.checkpoint, settings=settings, device=args.device)
-    except (CheckpointError, ValueError) as exc:
-        print(f"evaluate: {exc}", file=sys.stderr)
+    if (args.checkpoint is None) == (args.baseline is None):
+        print("evaluate: give exactly one of --checkpoint PATH or --baseline arcs", file=sys.stderr)
         return 2
+    gen: Any
+    if args.baseline == "arcs":
+        gen = ArcFanBaseline(cfg, settings.samples)
+        settings = gen.settings
+    else:
+        try:
+            gen = NavaeGenerator.from_checkpoint(args.checkpoint, settings=settings, device=args.device)
+        except (CheckpointError, ValueError) as exc:
+            print(f"evaluate: {exc}", file=sys.stderr)
+            return 2
     table = ClassTable(cfg.sim)
     try:
         res = evaluate_generator(
@@ -158,7 +202,8 @@ def _run(args: argparse.Namespace) -> int:
         print(f"evaluate: {exc}", file=sys.stderr)
         return 2
     res = {
-        "checkpoint": str(args.checkpoint),
+        "checkpoint": str(args.checkpoint) if args.checkpoint else None,
+        "baseline": args.baseline,
         "data": str(args.data),
         "settings": dataclasses.asdict(settings),
         **res,
@@ -168,4 +213,11 @@ def _run(args: argparse.Namespace) -> int:
     if args.json_path:
         args.json_path.parent.mkdir(parents=True, exist_ok=True)
         args.json_path.write_text(text + "\n")
+    if args.png:
+        try:
+            draw_sample(gen, cfg, args.data, args.png_sample, args.png, args.seed)
+        except IndexError:
+            print(f"evaluate: --png-sample {args.png_sample} is not in {args.data}", file=sys.stderr)
+            return 2
+        print(f"wrote {args.png}", file=sys.stderr)
     return 0

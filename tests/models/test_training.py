@@ -145,3 +145,16 @@ def test_cli_navae_rejects_mismatched_pointnet(synth_dir: Path, tmp_path: Path) 
                 str(tmp_path / "nope"),
             ]
         )
+
+
+def test_cli_evaluate_arc_baseline_and_png(synth_dir: Path, tmp_path: Path) -> None:
+    out, png = tmp_path / "arcs.json", tmp_path / "arcs.png"
+    args = ["evaluate", "generator", "--data", str(synth_dir), "--max-samples", "3"]
+    assert main([*args, "--baseline", "arcs", "--json", str(out), "--png", str(png), "--samples", "30"]) == 0
+    res = json.loads(out.read_text())
+    assert res["baseline"] == "arcs" and res["checkpoint"] is None and res["k"] == 30
+    assert res["feasible_frac"] == 1.0 and np.isfinite(res["min_ade_m"]) and res["min_ade_m"] > 0
+    assert png.stat().st_size > 1000
+    # exactly one candidate source
+    assert main(args) == 2
+    assert main([*args, "--baseline", "arcs", "--checkpoint", str(tmp_path)]) == 2
