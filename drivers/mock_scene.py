@@ -29,6 +29,7 @@ class SceneSpec:
     route_m: tuple[float, float]  # accepted route length range [m]
     straight_m: tuple[float, float]  # straight-line start-goal distance range [m]
     people: int
+    max_detour: float = 1.25  # route length / straight-line distance: a local planner's reach
     first_seed: int = 0
 
 
@@ -77,7 +78,8 @@ def default_scene(cfg: RootConfig, name: str = "default", max_tries: int = 50) -
             route = plan_route(grid, *ends)
             if route is not None and len(route) >= 4:
                 length = _route_length(route)
-                if spec.route_m[0] <= length <= spec.route_m[1]:
+                straight = float(np.hypot(*(ends[1] - ends[0])))
+                if spec.route_m[0] <= length <= spec.route_m[1] and length <= spec.max_detour * straight:
                     break
         else:
             continue

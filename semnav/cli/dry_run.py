@@ -233,6 +233,9 @@ def _run(args: argparse.Namespace) -> int:
     t_start = time.monotonic()
     try:
         reason = asyncio.run(app.run(monitor=progress))
+    except Exception as exc:  # the session config, a port taken meanwhile: one line, no traceback
+        print(f"semnav dry-run: the runtime failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
     finally:
         _stop_mock(mock)
     final: dict[str, Any] | None = None
