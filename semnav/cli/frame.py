@@ -9,11 +9,25 @@ is rectified, so no distortion) or a YAML with ``K`` (3x3), ``distortion`` (k1 k
 ``T_lidar_to_camera`` (4x4, camera_point = T @ lidar_point), optionally ``width``/``height``.
 Without ``--calib`` the config's camera and ``lidar.T_base_lidar`` are used.
 
-Candidates are the arc fan unless ``--checkpoint`` names a NaVAE checkpoint. With no segmentation
-model, the cost map is flat (every pixel ``--flat-cost``); ``--cost-image`` reads a precomputed
-(H, W) cost image (.npy) instead. Writes ``overlay.png`` (candidates on the image: green feasible,
-red colliding, blue the selected one) and ``elevation.png`` (top-down elevation map with the
-candidates) into ``--out-dir``, and with ``--json`` the per-candidate results.
+``--sim SEED`` takes the frame from the simulator instead of files: a generated world, a random
+start pose, its LiDAR scan (already in the base frame), its camera image (the config's camera) and
+its ground-truth class image.
+
+Candidates are the arc fan unless ``--checkpoint`` names a NaVAE checkpoint. The cost image I_c
+(Eq. vlm_costmap) comes from ``--segmenter``:
+
+* ``flat`` (default): no segmentation model, every pixel ``--flat-cost``, and it says so;
+* ``oracle``: the simulator's ground-truth classes plus the configured noise (``--sim``, or
+  ``--gt-classes`` with an (H, W) class-id image); named as an oracle everywhere;
+* ``clipseg``: CLIPSeg from ``segmentation.clipseg`` (local weights only), or with
+  ``--random-weights`` the rd64-refined architecture with seeded random weights, to show the
+  plumbing (its cost image means nothing).
+
+``--cost-image`` reads a precomputed (H, W) cost image (.npy) instead. Writes ``overlay.png``
+(candidates on the image: green feasible, red colliding, blue the selected one),
+``elevation.png`` (top-down elevation map with the candidates) and, with a segmenter,
+``costmap.png`` (the cost image drawn over the frame) into ``--out-dir``, and with ``--json`` the
+per-candidate results.
 """
 
 from __future__ import annotations
@@ -40,8 +54,32 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--cloud", required=True, metavar="PATH", help="LiDAR cloud: .bin (KITTI), .npy or .pcd")
-    p.add_argument("--image", required=True, metavar="PATH", help="RGB image (png, jpg)")
+    p.add_argument("--cloud", default=None, metavar="PATH", help="LiDAR cloud: .bin (KITTI), .npy or .pcd")
+    p.add_argument("--image", default=None, metavar="PATH", help="RGB image (png, jpg)")
+    p.add_argument(
+        "--sim",
+        type=int,
+        default=None,
+        metavar="SEED",
+        help="take the frame from the simulator (world and start pose from SEED) instead of files",
+    )
+    p.add_argument(
+        "--segmenter",
+        default="flat",
+        choices=["flat", "oracle", "clipseg"],
+        help="cost map source (default flat: no segmentation model)",
+    )
+    p.add_argument(
+        "--gt-classes",
+        default=None,
+        metavar="PATH",
+        help="(H, W) sim class-id image (.npy or .png) for --segmenter oracle with files",
+    )
+    p.add_argument(
+        "--random-weights",
+        action="store_true",
+        help="--segmenter clipseg: the rd64-refined architecture with random weights (plumbing only)",
+    )
     p.add_argument("--calib", default=None, metavar="PATH", help="KITTI calib .txt or YAML (default: config)")
     p.add_argument(
         "--lidar-to-base",
@@ -220,6 +258,73 @@ def parse_classes(text: str) -> list[tuple[str, float]]:
             raise InputError(f"--classes: one cost per class, got {item!r}")
         out.append((name.strip(), c[0]))
     return out
+
+
+#: Side of the world generated for ``--sim`` [m]: enough for the 18 m map around a random start.
+SIM_WORLD_M = 120.0
+
+
+def load_class_image(path: str | Path, shape_hw: tuple[int, int]) -> NDArray[np.int64]:
+    """(H, W) integer sim class ids from .npy or a single-channel .png, checked against the image."""
+    import cv2
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"--gt-classes: no such file {p}")
+    if p.suffix.lower() == ".npy":
+        arr = np.load(p, allow_pickle=False)
+    else:
+        arr = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+        if arr is None:
+            raise InputError(f"--gt-classes: cannot read {p}")
+    if arr.shape != shape_hw or not np.issubdtype(arr.dtype, np.integer):
+        raise InputError(
+            f"--gt-classes: expected integer class ids of shape {shape_hw}, got {arr.dtype} {arr.shape}"
+        )
+    return arr.astype(np.int64)
+
+
+def build_frame_segmenter(
+    args: argparse.Namespace, cfg: Any, classes: list[tuple[str, float]], sim_table: Any
+) -> Any:
+    """The `--segmenter oracle|clipseg` backend with the command's classes."""
+    from semnav.config.schema import ClassCost
+
+    seg_cfg = cfg.segmentation.model_copy(update={"classes": [ClassCost(name=n, cost=c) for n, c in classes]})
+    if args.segmenter == "oracle":
+        from semnav.perception.oracle import OracleSegmenter
+
+        return OracleSegmenter.from_config(seg_cfg, sim_table)
+    from semnav.perception.clipseg import (
+        ClipSegEngine,
+        ClipSegSegmenter,
+        Preprocessor,
+        WeightsNotFoundError,
+        load_clipseg_segmenter,
+    )
+
+    cc = seg_cfg.clipseg
+    if not args.random_weights:
+        try:
+            return load_clipseg_segmenter(seg_cfg)
+        except WeightsNotFoundError as exc:
+            raise InputError(
+                f"{exc}\n  (or pass --random-weights to run the plumbing with random weights)"
+            ) from None
+    from semnav.perception.random_clipseg import build_random_clipseg
+
+    model, tok = build_random_clipseg(seed=0)
+    engine = ClipSegEngine(
+        model,
+        tok,
+        device=cc.device,
+        precision=cc.precision,
+        preprocessor=Preprocessor((cc.input_size_px, cc.input_size_px)),
+        channels_last=cc.channels_last,
+        threads=cc.threads,
+    )
+    label = "RANDOM WEIGHTS, rd64-refined architecture: plumbing only, not a trained model"
+    return ClipSegSegmenter(engine, seg_cfg.classes, seg_cfg.prompt_template, cc.output_size_px, label)
 
 
 def _matrix(values: Any, shape: tuple[int, int], name: str) -> FloatArray:
@@ -402,6 +507,33 @@ def draw_topdown(sel: Any, goal_xy: FloatArray, footprint_m: float, scale: int =
     return img
 
 
+def draw_costmap(rgb_bgr: NDArray[np.uint8], seg: Any) -> NDArray[np.uint8]:
+    """The cost image I_c drawn over the frame, one colour per class cost, with a legend naming the
+    segmenter (an oracle says so)."""
+    import cv2
+
+    cost = np.asarray(seg.cost_image, np.float32)
+    hi = max(float(max(seg.costs, default=0.0)), 1e-6)
+    c8 = np.clip(cost / hi * 255.0, 0, 255).astype(np.uint8)
+    colour = cv2.applyColorMap(c8, cv2.COLORMAP_VIRIDIS)
+    img = cv2.addWeighted(rgb_bgr, 0.45, colour, 0.55, 0.0)
+    name = seg.backend_name
+    head = [f"I_c from {name}"] if len(name) < 60 else [f"I_c from {name[: name.index('(')].strip()}"]
+    if len(name) >= 60:  # e.g. "clipseg (RANDOM WEIGHTS, ..., bf16, cpu)": one part a line
+        head += ["  " + part.strip() for part in name[name.index("(") + 1 : name.rindex(")")].split(",")]
+    _label(img, [*head, f"cost 0 (dark) .. {hi:g} (yellow)"])
+    # Legend: each class with its cost colour, bottom left.
+    font, fs = cv2.FONT_HERSHEY_SIMPLEX, 0.42
+    items = list(zip(seg.class_names, seg.costs, strict=True))
+    y = img.shape[0] - 8 - 16 * (len(items) - 1)
+    for name, c in items:
+        bgr = cv2.applyColorMap(np.array([[np.clip(c / hi * 255.0, 0, 255)]], np.uint8), cv2.COLORMAP_VIRIDIS)
+        cv2.rectangle(img, (6, y - 10), (18, y + 2), tuple(int(v) for v in bgr[0, 0]), -1)
+        cv2.putText(img, f"{name} {c:g}", (24, y), font, fs, (255, 255, 255), 1, cv2.LINE_AA)
+        y += 16
+    return img
+
+
 # --------------------------------------------------------------------------------------------------
 # The command
 # --------------------------------------------------------------------------------------------------
@@ -456,38 +588,85 @@ def _frame(args: argparse.Namespace) -> int:
         parse_pose(args.lidar_to_base) if args.lidar_to_base else np.asarray(cfg.lidar.T_base_lidar)
     )
 
-    cloud = load_cloud(args.cloud)
-    bgr = cv2.imread(str(args.image), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise InputError(f"image: cannot read {args.image}")
-    height, width = bgr.shape[:2]
-    if args.calib:
-        K, dist, T_cam_lidar, size = load_calibration(args.calib)
-        if size is not None and size != (width, height):
-            raise InputError(f"calib is for {size[0]}x{size[1]} but the image is {width}x{height}")
-        camera = CameraModel(K, dist, T_cam_lidar @ np.linalg.inv(T_base_lidar), width, height)
-    else:
-        camera = CameraModel.from_config(cfg.camera)
-        if camera.image_shape != (height, width):
+    if args.random_weights and args.segmenter != "clipseg":
+        raise InputError("--random-weights goes with --segmenter clipseg")
+    gt_classes = None
+    sim_table = None
+    if args.sim is not None:
+        if args.cloud or args.image or args.calib:
             raise InputError(
-                f"config camera is {camera.width_px}x{camera.height_px} but the image is {width}x{height}; pass --calib"
+                "--sim takes cloud, image and camera from the simulator; drop --cloud/--image/--calib"
             )
+        from semnav.sim.simulator import Simulator
+
+        sim = Simulator.from_config(cfg, seed=args.sim, size_m=SIM_WORLD_M)
+        sim.reset(args.sim)
+        shot = sim.render_camera()
+        scan = sim.lidar_scan()
+        bgr = cv2.cvtColor(shot.rgb, cv2.COLOR_RGB2BGR)
+        gt_classes, sim_table = shot.classes, sim.table
+        camera = sim.camera
+        T_base_lidar = np.eye(4)  # the simulator's scan is already in the base frame
+        cloud = scan.points
+        x, y, yaw = sim.ground_truth_pose()
+        print(f"sim frame: seed {args.sim}, world pose ({x:.1f}, {y:.1f}, {np.degrees(yaw):.0f} deg)")
+        height, width = bgr.shape[:2]
+    else:
+        if not args.cloud or not args.image:
+            raise InputError("give --cloud and --image (or --sim SEED)")
+        cloud = load_cloud(args.cloud)
+        bgr = cv2.imread(str(args.image), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise InputError(f"image: cannot read {args.image}")
+        height, width = bgr.shape[:2]
+        if args.calib:
+            K, dist, T_cam_lidar, size = load_calibration(args.calib)
+            if size is not None and size != (width, height):
+                raise InputError(f"calib is for {size[0]}x{size[1]} but the image is {width}x{height}")
+            camera = CameraModel(K, dist, T_cam_lidar @ np.linalg.inv(T_base_lidar), width, height)
+        else:
+            camera = CameraModel.from_config(cfg.camera)
+            if camera.image_shape != (height, width):
+                raise InputError(
+                    f"config camera is {camera.width_px}x{camera.height_px} but the image is {width}x{height}; pass --calib"
+                )
+        if args.gt_classes:
+            gt_classes = load_class_image(args.gt_classes, (height, width))
     points = to_base_frame(cloud, T_base_lidar)
 
     note = None
+    seg_result = None
     if args.cost_image:
         cost_img = np.load(args.cost_image, allow_pickle=False)
         if cost_img.ndim != 2:
             raise InputError(f"--cost-image: expected shape (H, W), got {cost_img.shape}")
         print(f"cost map: {args.cost_image} ({cost_img.shape[1]}x{cost_img.shape[0]})")
-    else:
-        # No segmentation model in this command yet: every pixel costs the same.
+    elif args.segmenter == "flat":
+        # No segmentation model: every pixel costs the same.
         cost_img = flat_cost_image((height, width), args.flat_cost)
         note = f"flat cost map ({args.flat_cost:g}): no segmentation model"
         names = ", ".join(f"{n}={c:g}" for n, c in classes)
         print(
             f"cost map: FLAT, every pixel {args.flat_cost:g} (no segmentation model; classes {names} unused)"
         )
+    else:
+        segmenter = build_frame_segmenter(args, cfg, classes, sim_table)
+        if args.segmenter == "oracle" and gt_classes is None:
+            raise InputError("--segmenter oracle needs ground-truth classes: --sim SEED or --gt-classes PATH")
+        seg_result = segmenter.segment(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), gt_classes)
+        cost_img = seg_result.cost_image
+        note = f"cost map: {seg_result.backend_name}"
+        timing = ", ".join(f"{k} {v:.0f}" for k, v in seg_result.timings_ms.items())
+        print(
+            f"cost map: {seg_result.backend_name}; {len(seg_result.class_names)} classes"
+            + (f"; {timing}" if timing else "")
+        )
+        if args.segmenter == "oracle":
+            n = segmenter.last_noise  # type: ignore[attr-defined]
+            print(
+                f"oracle noise: {n.flipped_px} pixels flipped, {n.blobs} blobs, "
+                f"confused {list(n.confused) or 'none'}"
+            )
 
     ok = None
     if args.checkpoint:
@@ -520,11 +699,21 @@ def _frame(args: argparse.Namespace) -> int:
 
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(out / "overlay.png"), draw_overlay(bgr, sel, camera, note, None if note else cost_img))
+    cv2.imwrite(str(out / "overlay.png"), draw_overlay(bgr, sel, camera, note, cost_img))
     cv2.imwrite(str(out / "elevation.png"), draw_topdown(sel, goal, cfg.robot.footprint_m))
-    print(f"wrote {out / 'overlay.png'} and {out / 'elevation.png'}")
+    written = [out / "overlay.png", out / "elevation.png"]
+    if seg_result is not None:
+        cv2.imwrite(str(out / "costmap.png"), draw_costmap(bgr, seg_result))
+        written.append(out / "costmap.png")
+    print("wrote " + ", ".join(str(w) for w in written))
     if args.json_path:
+        doc = sel.to_json()
+        doc["segmenter"] = (
+            seg_result.backend_name
+            if seg_result is not None
+            else ("precomputed cost image" if args.cost_image else "flat (no segmentation)")
+        )
         Path(args.json_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json_path).write_text(json.dumps(sel.to_json(), indent=1) + "\n")
+        Path(args.json_path).write_text(json.dumps(doc, indent=1) + "\n")
         print(f"wrote {args.json_path}")
     return 0

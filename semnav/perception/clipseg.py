@@ -560,11 +560,15 @@ class ClipSegSegmenter(Segmenter):
 
 
 def load_clipseg_engine(cfg: ClipSegConfig) -> tuple[ClipSegEngine, Path]:
-    """Find and load the weights named by `cfg` and wrap them in a `ClipSegEngine`."""
+    """Find and load the weights named by `cfg` and wrap them in a `ClipSegEngine`.
+
+    The weights are looked for before torch and transformers are imported, so that a missing model
+    fails in well under a second with `WeightsNotFoundError`.
+    """
+    d = resolve_model_dir(cfg.model, cfg.cache_dir, allow_download=cfg.allow_download)
     import torch
     from transformers import AutoTokenizer, CLIPSegForImageSegmentation
 
-    d = resolve_model_dir(cfg.model, cfg.cache_dir, allow_download=cfg.allow_download)
     torch.set_num_threads(cfg.threads)  # the text encoder runs here, at start-up
     model = CLIPSegForImageSegmentation.from_pretrained(str(d), local_files_only=True)
     tokenizer = AutoTokenizer.from_pretrained(str(d), local_files_only=True)

@@ -32,7 +32,8 @@ def _run(frame: dict[str, Path], out: Path, *extra: str) -> dict:
 
 def test_frame_writes_json_schema_and_pictures(frame: dict[str, Path], tmp_path: Path, capsys) -> None:
     doc = _run(frame, tmp_path, "--calib", str(frame["calib_yaml"]))
-    assert set(doc) == {"candidates", "selected", "elevation"}
+    assert set(doc) == {"candidates", "selected", "elevation", "segmenter"}
+    assert doc["segmenter"] == "flat (no segmentation)"
     assert set(doc["elevation"]) == {"known_fraction"} and 0 < doc["elevation"]["known_fraction"] < 1
     cands = doc["candidates"]
     assert len(cands) == 200
@@ -117,3 +118,59 @@ def test_parse_pose() -> None:
     T = parse_pose("1,2,3,0,0,90")
     np.testing.assert_allclose(T @ [1.0, 0.0, 0.0, 1.0], [1.0, 3.0, 3.0, 1.0], atol=1e-12)
     assert BLOCK_X[0] > 0
+
+
+def test_oracle_segmenter_from_gt_classes_file(frame: dict[str, Path], tmp_path: Path, capsys) -> None:
+    # Ground truth: sim class "pavement" (id 1) everywhere but "wall" (id 10) on the right half.
+    from semnav.sim.classes import CLASS_NAMES
+
+    gt = np.full((480, 640), CLASS_NAMES.index("pavement"), np.uint8)
+    gt[:, 320:] = CLASS_NAMES.index("wall")
+    cv2.imwrite(str(tmp_path / "gt.png"), gt)
+    doc = _run(
+        frame, tmp_path, "--calib", str(frame["calib_yaml"]), "--segmenter", "oracle",
+        "--gt-classes", str(tmp_path / "gt.png"), "--set", "segmentation.oracle.pixel_flip_prob=0",
+        "--set", "segmentation.oracle.blobs_per_frame=0", "--set", "segmentation.oracle.confusion_prob=0",
+    )  # fmt: skip
+    assert doc["segmenter"] == "oracle (ground truth + noise)"
+    out = capsys.readouterr().out
+    assert "cost map: oracle (ground truth + noise)" in out and "0 pixels flipped" in out
+    costmap = cv2.imread(str(tmp_path / "costmap.png"))
+    assert costmap is not None and costmap.shape == (480, 640, 3)
+    # Paths to the left (pavement, cost 0) are cheaper than those to the right (wall, cost 3).
+    sel = doc["candidates"][doc["selected"]]
+    assert sel["semantic_cost"] < max(c["semantic_cost"] for c in doc["candidates"])
+
+
+def test_oracle_needs_ground_truth(frame: dict[str, Path], tmp_path: Path, capsys) -> None:
+    rc = main(
+        ["frame", "--cloud", str(frame["cloud"]), "--image", str(frame["image"]), "--calib",
+         str(frame["calib_yaml"]), "--segmenter", "oracle", "--out-dir", str(tmp_path)]
+    )  # fmt: skip
+    assert rc == 2 and "needs ground-truth classes" in capsys.readouterr().err
+
+
+def test_clipseg_without_weights_says_how_to_provide_them(
+    frame: dict[str, Path], tmp_path: Path, capsys
+) -> None:
+    rc = main(
+        ["frame", "--cloud", str(frame["cloud"]), "--image", str(frame["image"]), "--calib",
+         str(frame["calib_yaml"]), "--segmenter", "clipseg", "--out-dir", str(tmp_path),
+         "--set", f"segmentation.clipseg.model={tmp_path / 'no-such-model'}"]
+    )  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 2 and "does not exist" in err and "semnav models fetch" in err and "--random-weights" in err
+
+
+def test_sim_frame_with_the_oracle(tmp_path: Path, capsys) -> None:
+    js = tmp_path / "sim.json"
+    rc = main(["frame", "--sim", "3", "--segmenter", "oracle", "--goal", "12,2", "--out-dir", str(tmp_path),
+               "--json", str(js)])  # fmt: skip
+    assert rc == 0
+    doc = json.loads(js.read_text())
+    assert doc["segmenter"] == "oracle (ground truth + noise)" and len(doc["candidates"]) == 200
+    assert doc["elevation"]["known_fraction"] > 0.05
+    assert "sim frame: seed 3" in capsys.readouterr().out
+    for name in ("overlay.png", "elevation.png", "costmap.png"):
+        img = cv2.imread(str(tmp_path / name))
+        assert img is not None and img.std() > 10
