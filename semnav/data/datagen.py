@@ -72,6 +72,34 @@ def base_to_world(xy: NDArray[np.floating], pose: tuple[float, float, float]) ->
     return np.stack([x + c * p[..., 0] - s * p[..., 1], y + s * p[..., 0] + c * p[..., 1]], axis=-1)
 
 
+def _rebase_cloud(
+    pts: F32,
+    pose_from: tuple[float, float, float],
+    pose_to: tuple[float, float, float],
+    ground_from_m: float,
+    ground_to_m: float,
+) -> NDArray[np.float64]:
+    """(N, 4) cloud in the base frame of `pose_from` -> base frame of `pose_to` (z from ground to ground).
+
+    One rigid 2-D transform (the composition of base -> world -> base). float64 out: the voxel
+    grid is computed on these coordinates, as it was when the cloud went through the world frame.
+    """
+    x0, y0, a0 = pose_from
+    x1, y1, a1 = pose_to
+    c, s = math.cos(a0 - a1), math.sin(a0 - a1)
+    c1, s1 = math.cos(a1), math.sin(a1)
+    tx = c1 * (x0 - x1) + s1 * (y0 - y1)  # origin of pose_from seen from pose_to
+    ty = -s1 * (x0 - x1) + c1 * (y0 - y1)
+    px = pts[:, 0].astype(np.float64)
+    py = pts[:, 1].astype(np.float64)
+    out = np.empty((pts.shape[0], 4), dtype=np.float32)
+    out[:, 0] = tx + c * px - s * py
+    out[:, 1] = ty + s * px + c * py
+    out[:, 2] = pts[:, 2] + ground_from_m - ground_to_m
+    out[:, 3] = pts[:, 3]
+    return out
+
+
 class SampleBuilder:
     """Builds the samples of one world (Sec. IV-A): clouds, labels, states, goal, futures, map."""
 
@@ -151,11 +179,8 @@ class SampleBuilder:
             pose_k = self._pose(route, max(t_k, 0.0))
             scan = self.lidar.scan(self.world, pose_k, t_people0 + t_k, self.rng)
             pts = scan.points
-            xy_w = base_to_world(pts[:, :2], pose_k)
             ground_k = float(self.world.ground_at(np.array(pose_k[:2])))
-            xy_now = to_base(xy_w, pose)
-            z_now = pts[:, 2] + ground_k - ground_now
-            cloud = np.concatenate([xy_now, z_now[:, None], pts[:, 3:4]], axis=1).astype(np.float32)
+            cloud = _rebase_cloud(pts, pose_k, pose, ground_k, ground_now)
             idx, _ = voxel_indices(
                 cloud, cfg.model.voxel_m, d.n_points, self.rng, cfg.labels.cloud_max_range_m
             )
@@ -166,7 +191,8 @@ class SampleBuilder:
             classes[li] = cls
             labels[li] = self.table.traversable[cls].astype(np.uint8)
             # Paper Sec. III-A.1: drop points higher than 1.5 x robot height (canopies) from labels.
-            above = pts[idx, 2] + ground_k - self.world.ground_at(xy_w[idx])
+            xy_w = base_to_world(pts[idx, :2], pose_k)
+            above = pts[idx, 2] + ground_k - self.world.ground_at(xy_w)
             mask[li] = above <= self.canopy_cut_m
         # -- states: the last S poses, history_dt_s apart, oldest first, in the current base frame.
         states = np.zeros((d.history_states, 4), dtype=np.float32)

@@ -30,19 +30,24 @@ def voxel_indices(
         raise ValueError(f"points: expected shape (N, >=3), got {points.shape}")
     if voxel_m <= 0 or n_points <= 0:
         raise ValueError(f"voxel_m and n_points must be positive (got {voxel_m}, {n_points})")
-    xyz = points[:, :3]
-    ok = np.isfinite(points).all(axis=1)
+    # Column by column: 1-D passes are much cheaper than axis reductions over (N, 3) rows.
+    ok = np.isfinite(points[:, 0])
+    for c in range(1, points.shape[1]):
+        ok &= np.isfinite(points[:, c])
     if max_range_m is not None:
-        ok &= xyz[:, 0] ** 2 + xyz[:, 1] ** 2 <= max_range_m**2
+        ok &= points[:, 0] ** 2 + points[:, 1] ** 2 <= max_range_m**2
     valid = np.flatnonzero(ok)
     if valid.size == 0:
         return np.full(n_points, -1, dtype=np.int64), 0
-    q = np.floor(xyz[valid] / voxel_m).astype(np.int64)
-    q -= q.min(axis=0)
-    dims = q.max(axis=0) + 1
-    keys = (q[:, 0] * dims[1] + q[:, 1]) * dims[2] + q[:, 2]
+    q = []
+    for c in range(3):
+        qc = np.floor(points[valid, c] / voxel_m).astype(np.int64)
+        qc -= qc.min()
+        q.append(qc)
+    dims = [int(qc.max()) + 1 for qc in q]
+    keys = (q[0] * dims[1] + q[1]) * dims[2] + q[2]
     # Random representative per voxel: sort by (voxel, random tie-break), keep each run's first.
-    if int(dims.prod()) < (1 << 42):  # one int64 sort on (voxel key, 20-bit random tie)
+    if dims[0] * dims[1] * dims[2] < (1 << 42):  # one int64 sort on (voxel key, 20-bit random tie)
         order = np.argsort((keys << 20) | rng.integers(0, 1 << 20, keys.size))
     else:
         order = np.lexsort((rng.random(keys.size), keys))

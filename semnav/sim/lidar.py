@@ -83,6 +83,7 @@ class LidarSim:
             np.broadcast_to(np.arange(lidar.columns)[:, None], self.slope.shape), self.slope, lidar.columns
         )
         self._sec = np.sqrt(1.0 + self.slope**2)  # (C, B) 3-D range / horizontal range
+        self._row_base = np.arange(lidar.columns, dtype=np.int64)[:, None] * self.r.size  # (C, 1)
         self._cos_az = np.cos(self.col_az)
         self._sin_az = np.sin(self.col_az)
 
@@ -111,9 +112,14 @@ class LidarSim:
         py = oy + sw[:, None] * r[None, :]
         res = world.resolution_m
         h, w = world.shape
-        ii = np.clip((py * (1.0 / res)).astype(np.int32), 0, h - 1)
-        jj = np.clip((px * (1.0 / res)).astype(np.int32), 0, w - 1)
-        flat = ii * w + jj  # (C, S)
+        # Every sample (and so every hit) lies inside the world when the scan disc does: no clipping.
+        inside = _disc_inside(world, ox, oy, float(r[-1]))
+        ii = (py * (1.0 / res)).astype(np.int32)
+        jj = (px * (1.0 / res)).astype(np.int32)
+        if not inside:
+            np.clip(ii, 0, h - 1, out=ii)
+            np.clip(jj, 0, w - 1, out=jj)
+        flat = ii * np.int32(w) + jj  # (C, S)
         surf = world.surface_m.ravel()[flat]  # (C, S)
         person = add_people_to_profiles(world, t_s, ox, oy, cw, sw, self.r, surf, flat, self.max_range_m)
         t = (surf - z0) / r[None, :]  # (C, S) slope of each sample seen from the sensor
@@ -123,18 +129,23 @@ class LidarSim:
         hit = idx < n_s
         # Refine the range: linear crossing of t(r) = slope between samples idx-1 and idx.
         prev = np.maximum(idx - 1, 0)
-        rows = np.arange(idx.shape[0])[:, None]
         safe = np.minimum(idx, n_s - 1)
-        t1 = t[rows, safe]
-        t0 = np.where(idx > 0, cm[rows, prev], t1 - 1.0)
+        f1 = self._row_base + safe  # (C, B) flat (column, sample) index of the hit sample
+        f0 = self._row_base + prev
+        t1 = t.ravel()[f1]
+        t0 = np.where(idx > 0, cm.ravel()[f0], t1 - 1.0)
         frac = np.clip((self.slope - t0) / np.maximum(t1 - t0, 1e-9), 0.0, 1.0)
         frac = np.where(np.isfinite(frac), frac, 1.0)
-        r_hit = np.where(idx > 0, r[prev] + frac * (r[safe] - r[prev]), r[safe])
-        vertical = (surf[rows, safe] - surf[rows, prev]) > 0.05  # hit a vertical face
+        r_prev = r[prev]
+        r_hit = r_prev + frac * (r[safe] - r_prev)  # idx == 0: r[0] (prev == safe)
+        surf_f = surf.ravel()
+        vertical = (surf_f[f1] - surf_f[f0]) > 0.05  # hit a vertical face
         cls = world.cls.ravel()[
-            _hit_cells(world, ox, oy, cw[:, None], sw[:, None], r_hit, flat[rows, safe], vertical)
+            _hit_cells(
+                world, ox, oy, cw[:, None], sw[:, None], r_hit, flat.ravel()[f1], vertical, clip=not inside
+            )
         ]
-        cls = np.where(person[rows, safe], np.uint8(SimClass.PERSON), cls)
+        cls = np.where(person.ravel()[f1], np.uint8(SimClass.PERSON), cls)
         r_hit, hit, cls, vertical = self._canopy(world, ox, oy, yaw, z0, r_hit, hit, cls, vertical)
         return self._points(r_hit, hit, cls, vertical, z0 - ground0, rng)
 
@@ -265,13 +276,28 @@ def _hit_cells(
     r_hit: NDArray[np.floating],
     sample_cell: NDArray[np.integer],
     vertical: NDArray[np.bool_],
-) -> NDArray[np.int64]:
-    """Flat cell of each hit: the refined ground point, or the face's own sample for a vertical hit."""
+    clip: bool = True,
+) -> NDArray[np.integer]:
+    """Flat cell of each hit: the refined ground point, or the face's own sample for a vertical hit.
+
+    `clip=False` only when every hit is known to lie inside the world (see `_disc_inside`).
+    """
     res = world.resolution_m
     h, w = world.shape
-    i = np.clip(((oy + sw * r_hit) * (1.0 / res)).astype(np.int64), 0, h - 1)
-    j = np.clip(((ox + cw * r_hit) * (1.0 / res)).astype(np.int64), 0, w - 1)
-    return np.where(vertical, sample_cell, i * w + j)
+    i = ((oy + sw * r_hit) * (1.0 / res)).astype(np.int32)
+    j = ((ox + cw * r_hit) * (1.0 / res)).astype(np.int32)
+    if clip:
+        np.clip(i, 0, h - 1, out=i)
+        np.clip(j, 0, w - 1, out=j)
+    return np.where(vertical, sample_cell, i * np.int32(w) + j)
+
+
+def _disc_inside(world: World, ox: float, oy: float, radius_m: float) -> bool:
+    """Whether the disc of `radius_m` around (ox, oy) lies inside the world, one cell of margin."""
+    res = world.resolution_m
+    sx, sy = world.size_m
+    m = radius_m + res
+    return ox - m >= 0.0 and oy - m >= 0.0 and ox + m < sx and oy + m < sy
 
 
 class RowSearch:
@@ -289,13 +315,19 @@ class RowSearch:
         self.row_off = (np.arange(n_rows, dtype=np.float64) * self.span)[:, None]  # (R, 1)
         self.q = (slope + rows * self.span).ravel()
         self.shape = slope.shape
+        self._n_s = -1
+        self._row_start = np.zeros(self.shape, dtype=np.intp)
 
     def first(self, cm: NDArray[np.floating]) -> NDArray[np.intp]:
         """(shape) first sample index with cm[row] >= slope; S (= cm.shape[1]) if none."""
         n_s = cm.shape[1]
-        keys = (np.clip(cm, -self.bound, self.bound) + self.row_off).ravel()
-        pos = np.searchsorted(keys, self.q, side="left").reshape(self.shape)
-        return np.minimum(pos - self.rows * n_s, n_s)
+        keys = np.clip(cm, -self.bound, self.bound)
+        keys += self.row_off
+        pos = np.searchsorted(keys.ravel(), self.q, side="left").reshape(self.shape)
+        if self._n_s != n_s:
+            self._n_s, self._row_start = n_s, self.rows * n_s
+        pos -= self._row_start
+        return np.minimum(pos, n_s, out=pos)
 
 
 def canopy_pairs(
