@@ -48,7 +48,7 @@ def test_two_episode_eval(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
             "--set", "generator.kind=arcs",
             "--set", "segmentation.backend=oracle",
             "eval", "--systems", "sem-navae,straight-dwa", "--episodes", "1", "--routes", "1",
-            "--world-size", "50", "--route-length", "8", "14", "--timeout", "15",
+            "--world-size", "50", "--route-length", "8", "14", "--timeout", "10",
             "--seed", "3", "--json", str(js), "--out", str(tmp_path / "out"), "--no-progress",
         ]
     )  # fmt: skip
@@ -66,7 +66,7 @@ def test_two_episode_eval(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert "sem-navae" in table and "straight-dwa" in table and "±" in table
     out = tmp_path / "out"
     lines = (out / "episodes.jsonl").read_text().splitlines()
-    assert len(lines) == 2 and all(json.loads(x)["time_s"] <= 15.5 for x in lines)
+    assert len(lines) == 2 and all(json.loads(x)["time_s"] <= 10.5 for x in lines)
     assert (out / "route0_topdown.png").stat().st_size > 1000
     assert (out / "fpv_sem-navae_route0.png").exists()
     assert "| sem-navae |" in (out / "report.md").read_text()
