@@ -122,7 +122,7 @@ class ReplayOutputs:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(path, "wb") as f:  # a file object: np.savez would append ".npz" to a bare name
-            np.savez_compressed(f, **self.arrays())
+            np.savez_compressed(f, **self.arrays())  # type: ignore[arg-type]
         return path
 
 
@@ -202,7 +202,7 @@ class DiffReport:
         return "\n".join([head, *self.lines])
 
 
-def _first_bad(bad: NDArray[np.bool_]) -> int:
+def _first_bad(bad: Any) -> int:
     return int(np.flatnonzero(bad)[0])
 
 

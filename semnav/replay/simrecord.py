@@ -131,7 +131,8 @@ def record_sim_episode(
     rec.rotate_s = max(rec.rotate_s, duration_s + 1.0)  # one file
     rec.start()
     recording = _Recording(cfg, rec, clock)
-    seg = build_segmenter(cfg.segmentation, ClassTable(cfg.sim))
+    # The oracle takes the ClassTable (names and prompt mapping); build_segmenter's annotation says names.
+    seg = build_segmenter(cfg.segmentation, ClassTable(cfg.sim))  # type: ignore[arg-type]
     rt = Runtime(cfg, clock, seg, make_source(cfg), command_sink=_RecordedCommands(recording), seed=seed)
     ep = SimEpisode(cfg, world, start, goal_xy, seed=seed)
 

@@ -74,18 +74,31 @@ def test_replay_is_deterministic(replayed, recorded_cfg) -> None:  # type: ignor
             np.testing.assert_array_equal(a[key], b[key], err_msg=key)
 
 
-def test_replay_reproduces_the_recorded_closed_loop_commands(replayed) -> None:  # type: ignore[no-untyped-def]
-    """Open-loop replay of the inputs gives the commands the live closed loop sent."""
-    out, _, _ = replayed
-    rec = [
-        (m.log_time_ns, rc.decode_twist(m.cdr_bytes)) for m in read_messages(RECORDING, topics=["/cmd_vel"])
+def test_replay_reproduces_the_closed_loop_commands(tmp_path: Path) -> None:
+    """Open-loop replay of a fresh recording gives the commands the live closed loop sent.
+
+    Recorded here, with the code under test (the committed recording was made by an earlier
+    version, whose behaviour the reference outputs pin instead).
+    """
+    cfg = load_config(None, CONFIG_SETS)
+    world, start, goal = scene()
+    rec = record_sim_episode(
+        cfg, world, start, goal, tmp_path, duration_s=4.0, max_lidar_points=MAX_LIDAR_POINTS
+    )
+    sent = [
+        (m.log_time_ns, rc.decode_twist(m.cdr_bytes)) for m in read_messages(rec.files, topics=["/cmd_vel"])
     ]
-    t = np.array([(ns - EPOCH0_NS) / 1e9 for ns, _ in rec])
-    vw = np.array([[c.v_mps, c.w_radps] for _, c in rec])
-    assert len(rec) == len(out.cmd_t) == 500
+    t = np.array([(ns - EPOCH0_NS) / 1e9 for ns, _ in sent])
+    vw = np.array([[c.v_mps, c.w_radps] for _, c in sent])
+    out, _ = replay(
+        rec.files, replay_config(None, sets_from_metadata(recording_info(rec.files[0]).metadata), [])
+    )
+    assert len(sent) == len(out.cmd_t) == 200
     np.testing.assert_allclose(np.asarray(out.cmd_t), t, atol=1e-9)
     np.testing.assert_allclose(np.asarray(out.cmd_vw), vw, atol=1e-9)
     assert np.abs(vw[:, 0]).max() > 0.5  # the robot drove
+    plans = list(read_messages(rec.files, topics=["/semnav/plan"]))
+    assert 0 < len(plans) <= len(out.plan_t)  # the recorder polled the plan slot every 0.1 s
 
 
 def test_outputs_cover_plans_candidates_cost_images_and_status(replayed) -> None:  # type: ignore[no-untyped-def]
