@@ -12,7 +12,8 @@ The architecture is CIDAS/clipseg-rd64-refined (ViT-B/16, extract layers [3, 6, 
 complex transposed convolution). Its weights are used when found locally; otherwise random weights
 of the same architecture (same cost), and the notes say so. Extra fields: peak memory of each path,
 the argmax agreement of the fast path with the fp32 standard path (and of an fp32 fast path, which
-must be 1.0), the largest logit difference, and a per-stage time split.
+must be 1.0), the largest logit difference, a per-stage time split, and the vision + decoder time
+per precision (bf16 weights, fp32, bf16 autocast), interleaved, so the precision choice is measured.
 """
 
 from __future__ import annotations
@@ -98,6 +99,37 @@ def synthetic_frame(h: int = 480, w: int = 640, seed: int = 0) -> np.ndarray:
     return img
 
 
+def compare_precisions(
+    engine: Any, engine32: Any, pixel_values: Any, cond: Any, rounds: int
+) -> dict[str, float]:
+    """Median vision + decoder time [ms] of the fast path per precision, interleaved round by round
+    so that machine load hits all alike: the configured engine (weights converted once), the fp32
+    engine, and the fp32 engine under ``torch.autocast(bfloat16)`` (weights re-cast every call)."""
+    import torch
+
+    from semnav.perception.clipseg import cpu_bf16_supported
+
+    def autocast() -> Any:
+        with torch.autocast(engine32.device.type, dtype=torch.bfloat16):
+            return engine32.logits(pixel_values, cond)
+
+    runs: dict[str, Callable[[], Any]] = {
+        f"{engine.precision_name} (configured)": lambda: engine.logits(pixel_values, cond),
+        "fp32": lambda: engine32.logits(pixel_values, cond),
+    }
+    if engine32.device.type == "cuda" or cpu_bf16_supported():
+        runs["bf16 autocast over fp32 weights"] = autocast
+    times: dict[str, list[float]] = {k: [] for k in runs}
+    for fn in runs.values():
+        fn()  # warm-up: oneDNN primitives per dtype
+    for _ in range(rounds):
+        for k, fn in runs.items():
+            t0 = time.perf_counter()
+            fn()
+            times[k].append((time.perf_counter() - t0) * 1e3)
+    return {k: round(statistics.median(v), 1) for k, v in times.items()}
+
+
 def _load(ctx: BenchContext, geometry: str) -> tuple[Any, Any, Any, str]:
     """(fp32 model, tokenizer, preprocessor, description): real weights when found, else random."""
     from semnav.perception.clipseg import Preprocessor, WeightsNotFoundError, resolve_model_dir
@@ -131,7 +163,12 @@ def measure(ctx: BenchContext, geometry: str = "rd64-refined") -> dict[str, Any]
     from transformers import CLIPSegProcessor
     from transformers.models.vit.image_processing_pil_vit import ViTImageProcessorPil
 
-    from semnav.perception.clipseg import ClipSegEngine, ClipSegSegmenter, fast_vs_standard
+    from semnav.perception.clipseg import (
+        ClipSegEngine,
+        ClipSegSegmenter,
+        cpu_bf16_supported,
+        fast_vs_standard,
+    )
     from semnav.selection.costmap import cost_image
 
     cc = ctx.cfg.segmentation.clipseg
@@ -201,6 +238,7 @@ def measure(ctx: BenchContext, geometry: str = "rd64-refined") -> dict[str, Any]
     agree = fast_vs_standard(engine, ref, images, prompts)
     e32 = ClipSegEngine(copy.deepcopy(ref), tok, device=ctx.device, precision="fp32", preprocessor=pre)
     agree32 = fast_vs_standard(e32, ref, images[:1], prompts)
+    precision_ms = compare_precisions(engine, e32, pre(frame), seg.prompts.embeddings, 2 if ctx.quick else 5)
     split = {k: round(statistics.median(s[k] for s in stage), 1) for k in stage[0]}
     n_params = sum(p.numel() for p in ref.parameters())
     return {
@@ -219,6 +257,8 @@ def measure(ctx: BenchContext, geometry: str = "rd64-refined") -> dict[str, Any]
         "baseline_peak_mem_mb": round(peak_base, 1),
         "model_params_m": round(n_params / 1e6, 1),
         "split_ms": split,
+        "vision_decoder_ms_by_precision": precision_ms,
+        "cpu_bf16_native": cpu_bf16_supported(),
     }
 
 

@@ -19,6 +19,9 @@ def test_measure_reports_speed_memory_and_agreement() -> None:
     assert 0.0 <= out["argmax_agreement"] <= 1.0
     assert out["peak_mem_mb"] >= 0 and out["baseline_peak_mem_mb"] >= 0
     assert set(out["split_ms"]) == {"preprocess_ms", "vision_ms", "decoder_ms", "costmap_ms"}
+    by_precision = out["vision_decoder_ms_by_precision"]
+    assert "fp32" in by_precision and all(v > 0 for v in by_precision.values())
+    assert ("bf16 autocast over fp32 weights" in by_precision) == out["cpu_bf16_native"]
 
 
 def test_peak_memory_sees_a_numpy_allocation() -> None:
