@@ -70,7 +70,8 @@ def test_short_dry_run_reaches_the_goal_with_zenoh_cli_on_the_live_runtime(tmp_p
             p.communicate()
     text = "".join(lines)
     assert p.returncode == 0, text + err[-3000:]
-    assert status is not None and status["generator"] == "arcs" and status["goal"] is not None
+    # (the status task runs at 1 Hz: this snapshot may predate the goal)
+    assert status is not None and status["generator"] == "arcs" and status["tasks"]["planner"]["steps"] > 0
     assert "summary: REACHED" in text and re.search(r"^t +\d+\.\d s +distance", text, re.M)
     _check_summary(out_json, load_config(None, []).goal.tolerance_m)
     info = recording_info(rec)
