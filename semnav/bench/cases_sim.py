@@ -59,13 +59,23 @@ def naive_march(
 
 
 def _timed(fn: Any, repeats: int) -> float:
+    return _timed2(fn, repeats)[0]
+
+
+def _timed2(fn: Any, repeats: int) -> tuple[float, float]:
+    """Median wall-clock and median CPU (process) time of `fn` [ms].
+
+    The simulator is single-threaded numpy, so its CPU time is its cost on one core; on a shared
+    machine the wall-clock time also counts the waits for a core, the CPU time does not.
+    """
     fn()
-    samples = []
+    wall, cpu = [], []
     for _ in range(max(1, repeats)):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        samples.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(samples)
+        cpu.append((time.process_time() - c0) * 1e3)
+        wall.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def _lidar(ctx: BenchContext) -> dict[str, Any]:
@@ -76,7 +86,7 @@ def _lidar(ctx: BenchContext) -> dict[str, Any]:
     lidar = LidarSim(cfg.lidar, cfg.sim)
     pose = _busy_pose(world)
     rng = np.random.default_rng(0)
-    ms = _timed(lambda: lidar.scan(world, pose, 0.0, rng), 3 if ctx.quick else ctx.repeats)
+    ms, cpu_ms = _timed2(lambda: lidar.scan(world, pose, 0.0, rng), 3 if ctx.quick else ctx.repeats)
     # Baseline on every 16th column (all beams), scaled to the whole scan.
     cols = np.arange(0, cfg.lidar.columns, 16)
     az = lidar.col_az[cols] + pose[2]
@@ -102,19 +112,24 @@ def _lidar(ctx: BenchContext) -> dict[str, Any]:
         "baseline": f"naive 3-D march of every ray at {world.resolution_m:g} m steps (1/16 of the columns, scaled)",
         "notes": f"{cfg.lidar.beams}x{cfg.lidar.columns} rays, {cfg.lidar.max_range_m:g} m, campus world {_WORLD_SIZE_M:g} m; {n} returns",
         "returns": n,
+        "cpu_ms": round(cpu_ms, 2),
     }
 
 
 def _camera(ctx: BenchContext) -> dict[str, Any]:
     from semnav.camera import CameraModel
-    from semnav.sim.camera_render import CameraRenderer
+    from semnav.sim.camera_render import CameraRenderer, scaled_camera
 
     cfg = ctx.cfg
     world = _world(cfg)
     cam = CameraModel.from_config(cfg.camera)
     r = CameraRenderer(cam, cfg.sim)
     pose = _busy_pose(world)
-    ms = _timed(lambda: r.render(world, pose), 3 if ctx.quick else ctx.repeats)
+    reps = 3 if ctx.quick else ctx.repeats
+    ms, cpu_ms = _timed2(lambda: r.render(world, pose), reps)
+    _, cls_cpu_ms = _timed2(lambda: r.render_classes(world, pose), reps)
+    half = CameraRenderer(scaled_camera(cam, 0.5), cfg.sim)
+    _, half_cpu_ms = _timed2(lambda: half.render(world, pose), reps)
     rays = cam.pixel_rays().reshape(-1, 3)[::64]
     c, s = math.cos(pose[2]), math.sin(pose[2])
     dirs = np.stack([c * rays[:, 0] - s * rays[:, 1], s * rays[:, 0] + c * rays[:, 1], rays[:, 2]], axis=1)
@@ -135,6 +150,9 @@ def _camera(ctx: BenchContext) -> dict[str, Any]:
         "baseline_ms": base * 64,
         "baseline": "naive 3-D march of every pixel ray at 0.1 m steps, hit only, no shading (1/64 of the pixels, scaled)",
         "notes": f"{cfg.camera.width_px}x{cfg.camera.height_px} RGB + class + depth, {cfg.sim.camera_max_range_m:g} m",
+        "cpu_ms": round(cpu_ms, 2),
+        "classes_only_cpu_ms": round(cls_cpu_ms, 2),
+        "half_res_cpu_ms": round(half_cpu_ms, 2),
     }
 
 
@@ -158,10 +176,12 @@ def _datagen(ctx: BenchContext) -> dict[str, Any]:
             if route is not None and route.t_s[-1] > n * c.labels.sample_dt_s:
                 break
         assert route is not None, "no route found in the bench world"
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         made = b.samples_of_route(route, 0, n)
+        cpu_ms.append((time.process_time() - c0) * 1e3 / max(1, len(made)))
         return (time.perf_counter() - t0) * 1e3 / max(1, len(made))
 
+    cpu_ms: list[float] = []
     fast = per_sample_ms(cfg, None)
     base = per_sample_ms(with_overrides(cfg, []), cfg.lidar.max_range_m)
     return {
@@ -170,6 +190,8 @@ def _datagen(ctx: BenchContext) -> dict[str, Any]:
         "baseline": "the same sample builder with the LiDAR cast to its full range before the crop",
         "notes": "ms per sample, one core: 3 scans + voxelising + Dijkstra futures + map crop",
         "samples_per_s": round(1e3 / fast, 1),
+        "cpu_ms": round(cpu_ms[0], 2),
+        "cpu_samples_per_s": round(1e3 / cpu_ms[0], 1),
     }
 
 

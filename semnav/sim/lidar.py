@@ -83,7 +83,6 @@ class LidarSim:
             np.broadcast_to(np.arange(lidar.columns)[:, None], self.slope.shape), self.slope, lidar.columns
         )
         self._sec = np.sqrt(1.0 + self.slope**2)  # (C, B) 3-D range / horizontal range
-        self._row_base = np.arange(lidar.columns, dtype=np.int64)[:, None] * self.r.size  # (C, 1)
         self._cos_az = np.cos(self.col_az)
         self._sin_az = np.sin(self.col_az)
 
@@ -126,26 +125,35 @@ class LidarSim:
         cm = np.maximum.accumulate(t, axis=1)
         idx = self._search.first(cm)  # (C, B), S = no solid hit
         n_s = r.size
-        hit = idx < n_s
-        # Refine the range: linear crossing of t(r) = slope between samples idx-1 and idx.
-        prev = np.maximum(idx - 1, 0)
-        safe = np.minimum(idx, n_s - 1)
-        f1 = self._row_base + safe  # (C, B) flat (column, sample) index of the hit sample
-        f0 = self._row_base + prev
+        n_c, n_b = idx.shape
+        # Per-ray work only on the rays that hit something solid (H of them, column-major order).
+        rays = np.flatnonzero(idx < n_s)  # (H,) ray index = col * B + beam
+        col_h = rays // n_b
+        i_h = idx.ravel()[rays]
+        # Refine the range: linear crossing of t(r) = slope between samples i-1 and i.
+        prev = np.maximum(i_h - 1, 0)
+        f1 = col_h * n_s + i_h  # (H,) flat (column, sample) index of the hit sample
+        f0 = f1 - (i_h > 0)
         t1 = t.ravel()[f1]
-        t0 = np.where(idx > 0, cm.ravel()[f0], t1 - 1.0)
-        frac = np.clip((self.slope - t0) / np.maximum(t1 - t0, 1e-9), 0.0, 1.0)
+        t0 = np.where(i_h > 0, cm.ravel()[f0], t1 - 1.0)
+        frac = np.clip((self.slope.ravel()[rays] - t0) / np.maximum(t1 - t0, 1e-9), 0.0, 1.0)
         frac = np.where(np.isfinite(frac), frac, 1.0)
         r_prev = r[prev]
-        r_hit = r_prev + frac * (r[safe] - r_prev)  # idx == 0: r[0] (prev == safe)
+        r_h = r_prev + frac * (r[i_h] - r_prev)  # i == 0: r[0] (prev == i)
         surf_f = surf.ravel()
-        vertical = (surf_f[f1] - surf_f[f0]) > 0.05  # hit a vertical face
-        cls = world.cls.ravel()[
-            _hit_cells(
-                world, ox, oy, cw[:, None], sw[:, None], r_hit, flat.ravel()[f1], vertical, clip=not inside
-            )
-        ]
-        cls = np.where(person.ravel()[f1], np.uint8(SimClass.PERSON), cls)
+        vert_h = (surf_f[f1] - surf_f[f0]) > 0.05  # hit a vertical face
+        cell = _hit_cells(world, ox, oy, cw[col_h], sw[col_h], r_h, flat.ravel()[f1], vert_h, clip=not inside)
+        cls_h = np.where(person.ravel()[f1], np.uint8(SimClass.PERSON), world.cls.ravel()[cell])
+        # Back to (C, B) arrays for the canopy pass; misses are at infinite range.
+        r_hit = np.full(n_c * n_b, np.inf)
+        r_hit[rays] = r_h
+        hit = np.zeros(n_c * n_b, dtype=bool)
+        hit[rays] = True
+        cls = np.zeros(n_c * n_b, dtype=np.uint8)
+        cls[rays] = cls_h
+        vertical = np.zeros(n_c * n_b, dtype=bool)
+        vertical[rays] = vert_h
+        r_hit, hit, cls, vertical = (a.reshape(n_c, n_b) for a in (r_hit, hit, cls, vertical))
         r_hit, hit, cls, vertical = self._canopy(world, ox, oy, yaw, z0, r_hit, hit, cls, vertical)
         return self._points(r_hit, hit, cls, vertical, z0 - ground0, rng)
 
@@ -200,7 +208,8 @@ class LidarSim:
     ) -> LidarScan:
         cfg = self.cfg
         sec_all = self._sec
-        keep = hit & (r_h * sec_all >= cfg.min_range_m) & (r_h * sec_all <= self.max_range_m)
+        r3 = r_h * sec_all
+        keep = hit & (r3 >= cfg.min_range_m) & (r3 <= self.max_range_m)
         flat = np.flatnonzero(keep)  # (N,) ray index = col * B + beam
         if rng is not None and cfg.dropout > 0:
             flat = flat[rng.random(flat.size) >= cfg.dropout]
