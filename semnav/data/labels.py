@@ -73,22 +73,50 @@ def grid_dijkstra(node_cost: F64, start: tuple[int, int], res_m: float) -> tuple
     """Dijkstra (NavFN-like) on an 8-connected grid from `start`; edge = length x mean node cost.
 
     Returns (cost-to-come (H, W), inf = unreachable; predecessor flat index (H, W), -9999 = none).
+    The graph is the canonical CSR (rows, then columns, ascending) of the finite edges; its layout
+    for a grid shape is built once (`_grid_edges`), so a call only fills in the weights.
     """
     h, w = node_cost.shape
-    ids = np.arange(h * w).reshape(h, w)
-    rows, cols, wts = [], [], []
-    for di, dj in _OFFSETS:
-        a_sl = (slice(0, h - di), slice(max(0, -dj), w - max(0, dj)))
-        b_sl = (slice(di, h), slice(max(0, dj), w - max(0, -dj)))
-        ca, cb = node_cost[a_sl], node_cost[b_sl]
-        wt = math.hypot(di, dj) * res_m * 0.5 * (ca + cb)
-        ok = np.isfinite(wt)
-        rows.append(ids[a_sl][ok])
-        cols.append(ids[b_sl][ok])
-        wts.append(wt[ok])
-    g = csr_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(h * w, h * w))
+    e = _grid_edges(h, w)
+    flat = node_cost.ravel()
+    wt = e.factor * res_m * (flat[e.a] + flat[e.b])  # (E,) in CSR order
+    ok = np.isfinite(wt)
+    indptr = np.zeros(h * w + 1, dtype=np.int64)
+    np.cumsum(np.bincount(e.a[ok], minlength=h * w), out=indptr[1:])
+    g = csr_matrix((wt[ok], e.b[ok], indptr), shape=(h * w, h * w))
+    g.has_sorted_indices = True
     dist, pred = dijkstra(g, directed=False, indices=start[0] * w + start[1], return_predecessors=True)
     return dist.reshape(h, w), pred.reshape(h, w)
+
+
+@dataclass(frozen=True)
+class _Edges:
+    a: NDArray[np.int64]  # (E,) flat index of the first cell (CSR row), ascending
+    b: NDArray[np.int64]  # (E,) flat index of the second cell (CSR column), ascending within a row
+    factor: F64  # (E,) 0.5 x the edge length in cells: weight = factor x res x (cost_a + cost_b)
+
+
+_EDGE_CACHE: dict[tuple[int, int], _Edges] = {}
+
+
+def _grid_edges(h: int, w: int) -> _Edges:
+    """Every edge of the (h, w) grid once (half of the 8-neighbourhood), sorted in CSR order."""
+    key = (h, w)
+    if key not in _EDGE_CACHE:
+        ids = np.arange(h * w).reshape(h, w)
+        a, b, f = [], [], []
+        for di, dj in _OFFSETS:
+            a_sl = (slice(0, h - di), slice(max(0, -dj), w - max(0, dj)))
+            b_sl = (slice(di, h), slice(max(0, dj), w - max(0, -dj)))
+            a.append(ids[a_sl].ravel())
+            b.append(ids[b_sl].ravel())
+            f.append(np.full(a[-1].size, math.hypot(di, dj) * 0.5))
+        a_all, b_all, f_all = np.concatenate(a), np.concatenate(b), np.concatenate(f)
+        order = np.lexsort((b_all, a_all))
+        if len(_EDGE_CACHE) > 16:  # local windows come in a few shapes; keep the cache small
+            _EDGE_CACHE.clear()
+        _EDGE_CACHE[key] = _Edges(a_all[order], b_all[order], f_all[order])
+    return _EDGE_CACHE[key]
 
 
 def backtrack(pred: NDArray[np.int32], end: int) -> NDArray[np.int64]:
