@@ -25,6 +25,7 @@ COMMAND_MODULES: list[str] = [
     "eval",
     "models",
     "frame",
+    "world",
 ]
 
 
