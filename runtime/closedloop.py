@@ -19,6 +19,7 @@ from runtime.clock import SimClock
 from runtime.simulated import SimScheduler
 from runtime.tasks.simworld import SimWorldTask
 from semnav.config.schema import RootConfig
+from semnav.geometry import Pose2D
 from semnav.perception.segmenter import Segmenter, build_segmenter
 from semnav.sim.classes import ClassTable
 from semnav.sim.episode import SimEpisode
@@ -40,6 +41,14 @@ class EpisodeResult:
     plans: list[np.ndarray] = field(default_factory=list)  # every plan switched to, (T, 2) odom
     generated_waypoints: list[np.ndarray] = field(default_factory=list)  # (K*T, 2) odom, per step
     status: dict[str, Any] = field(default_factory=dict)
+    # World pose of the odometry frame's origin (the start pose): plans and generated waypoints are
+    # in the odometry frame; `to_world` maps them with it (ignoring the drift, as the robot does).
+    odom_origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    goal_xy: tuple[float, float] = (0.0, 0.0)
+
+    def to_world(self, xy_odom: np.ndarray) -> np.ndarray:
+        """(..., 2) odometry-frame points -> world frame."""
+        return Pose2D(*self.odom_origin).to_odom(xy_odom)
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -177,6 +186,8 @@ class ClosedLoop:
             plans=self.plans,
             generated_waypoints=self.gen_wps,
             status=rt.collect_status(self.clock.now()),
+            odom_origin=ep.sim.odom_origin(),
+            goal_xy=ep.goal_xy,
         )
 
 

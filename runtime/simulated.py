@@ -133,7 +133,9 @@ class SimScheduler:
             self.clock.advance_to(t)
             fn()
         if self.stop_reason is None:
-            self.clock.advance_to(max(self.clock.now(), end))
+            # Never past a pending event: one just under `end` (float rounding) runs next call.
+            nxt = self._heap[0][0] if self._heap else end
+            self.clock.advance_to(max(self.clock.now(), min(end, nxt)))
         return self.stop_reason or "duration elapsed"
 
     def shutdown(self) -> None:

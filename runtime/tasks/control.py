@@ -90,7 +90,10 @@ class ControlTask(Task):
                 self.mode = "follow"
                 plan = plan_slot.value  # semnav.selection.switching.ExecutingPlan
                 plan_stale = not self.board["candidates"].fresh(now)
-                path = np.vstack([[pose.x_m, pose.y_m], plan.waypoints_odom])
+                # The plan's own polyline, from where it was made: the look-ahead runs from the
+                # robot's projection onto it (prefixing the robot's pose would fold the path back
+                # whenever the first waypoint is already behind).
+                path = np.vstack([plan.origin_odom[None], plan.waypoints_odom])
                 target_odom = lookahead_point(
                     path, np.array([pose.x_m, pose.y_m]), self.cfg.planner.lookahead_m
                 )

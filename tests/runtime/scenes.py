@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from semnav.sim.classes import SimClass
@@ -44,19 +45,37 @@ def obstacle_world() -> tuple[World, tuple[float, float, float], tuple[float, fl
     return w, (4.0, 15.0, 0.0), (44.0, 15.0)
 
 
-def pavement_vs_grass_world() -> tuple[World, tuple[float, float, float], tuple[float, float]]:
-    """Grass between start and goal, with a pavement detour (a U) of about 1.6x the length.
+def paint_band(world: World, xy_m: list[tuple[float, float]], width_m: float, cls: SimClass) -> None:
+    """Paint a flat band of `width_m` along a polyline [m] (round joints)."""
+    r = world.resolution_m
+    layer = np.ascontiguousarray(world.cls)
+    pts = (np.asarray(xy_m) / r).round().astype(np.int32).reshape(-1, 1, 2)
+    cv2.polylines(layer, [pts], False, int(cls), thickness=max(1, round(width_m / r)))
+    world.cls[:] = layer
 
-    Start and goal sit 24 m apart on a pavement band along y = 4 m; a pavement loop runs up to
-    y = 14 m and back. The straight line crosses grass only.
+
+def pavement_vs_grass_world() -> tuple[World, tuple[float, float, float], tuple[float, float]]:
+    """Grass between start and goal (28 m apart), and a 5 m pavement band round it (~1.25x).
+
+    The straight line crosses grass only after the start pad; the band bends 45 deg north, runs
+    east and comes back, gently enough for the arc fan to follow.
     """
     w = flat_world(40.0, 22.0, SimClass.GRASS)
-    paint(w, 2.0, 9.0, 2.5, 5.5, SimClass.PAVEMENT)  # start pad
-    paint(w, 31.0, 38.0, 2.5, 5.5, SimClass.PAVEMENT)  # goal pad
-    paint(w, 6.0, 9.0, 2.5, 16.0, SimClass.PAVEMENT)  # up
-    paint(w, 6.0, 34.0, 13.0, 16.0, SimClass.PAVEMENT)  # across
-    paint(w, 31.0, 34.0, 2.5, 16.0, SimClass.PAVEMENT)  # down
-    return w, (4.0, 4.0, 0.0), (36.0, 4.0)
+    paint_band(
+        w,
+        [(3.0, 4.0), (7.0, 4.0), (14.0, 11.0), (26.0, 11.0), (33.0, 4.0), (37.0, 4.0)],
+        5.0,
+        SimClass.PAVEMENT,
+    )
+    return w, (5.0, 4.0, 0.0), (35.0, 4.0)
+
+
+def class_fraction(world: World, path_xy: np.ndarray, cls: SimClass) -> float:
+    """Fraction of the path's samples that lie on cells of class `cls`."""
+    r = world.resolution_m
+    i = np.clip((path_xy[:, 1] / r).astype(int), 0, world.cls.shape[0] - 1)
+    j = np.clip((path_xy[:, 0] / r).astype(int), 0, world.cls.shape[1] - 1)
+    return float(np.mean(world.cls[i, j] == int(cls)))
 
 
 def box_world(opening: bool) -> tuple[World, tuple[float, float, float], tuple[float, float]]:
@@ -66,4 +85,11 @@ def box_world(opening: bool) -> tuple[World, tuple[float, float, float], tuple[f
     paint(w, 2.0, 7.0, 12.5, 13.0, SimClass.WALL, 1.2)  # left
     paint(w, 2.0, 7.0, 7.0, 7.5, SimClass.WALL, 1.2)  # right
     paint(w, 2.0, 2.5, 7.0, 13.0, SimClass.WALL, 1.2)  # behind
+    if opening:
+        open_front(w)
     return w, (4.5, 10.0, 0.0), (25.0, 10.0)
+
+
+def open_front(w: World) -> None:
+    """Knock down the front wall of `box_world` (in place: the simulator sees it at once)."""
+    paint(w, 6.5, 7.0, 7.0, 13.0, SimClass.PAVEMENT)

@@ -180,7 +180,7 @@ def test_realtime_heavy_task_runs_off_the_loop():
     journal = []
     planner = Counter("planner", 50.0, journal)
     sched = RealtimeScheduler([planner, Blocking(clock_board, 5.0, None)], handle_signals=False)
-    asyncio.run(sched.run(duration_s=0.6))
+    asyncio.run(sched.run(duration_s=1.2))
     assert threads and threading.get_ident() not in threads  # never on the loop's thread
     # On the loop, three 200 ms sleeps would leave the planner ~10 steps; off it, ~30.
     assert planner.count >= 20

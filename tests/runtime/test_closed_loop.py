@@ -1,0 +1,67 @@
+"""Closed-loop runs of the whole runtime in small simulated worlds, under the simulated clock.
+
+The runtime tasks (observation, segmentation with the oracle, generator, re-evaluation, DWA,
+safety gate) drive the simulated robot; the assertions are on the robot's true path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from runtime.closedloop import ClosedLoop, run_episode
+from semnav.sim.classes import SimClass
+from tests.runtime.helpers import fast_config
+from tests.runtime.scenes import (
+    box_world,
+    class_fraction,
+    obstacle_world,
+    open_front,
+    pavement_vs_grass_world,
+)
+
+
+def test_reaches_goal_40m_away_around_an_obstacle() -> None:
+    world, start, goal = obstacle_world()
+    r = run_episode(fast_config(), world, start, goal, timeout_s=120.0)
+    assert r.reached, r.summary()
+    assert r.collisions == 0
+    xy = r.path[:, 1:]
+    # The wall spans y in [11, 19] at x in [20, 21]: the robot went round it, not through it.
+    at_wall = (xy[:, 0] > 19.5) & (xy[:, 0] < 21.5)
+    assert at_wall.any() and np.all(np.abs(xy[at_wall, 1] - 15.0) > 4.0)
+    assert r.path_length_m < 1.5 * 40.0
+
+
+def _grass_run(grass_cost: float):
+    world, start, goal = pavement_vs_grass_world()
+    cfg = fast_config(f"segmentation.classes.1.cost={grass_cost}")
+    assert cfg.segmentation.classes[1].name == "grass"
+    return world, run_episode(cfg, world, start, goal, timeout_s=150.0)
+
+
+def test_prefers_pavement_when_grass_costs_2_and_crosses_when_it_costs_0() -> None:
+    world, on_cost2 = _grass_run(2.0)
+    _, on_cost0 = _grass_run(0.0)
+    assert on_cost2.reached and on_cost0.reached, (on_cost2.summary(), on_cost0.summary())
+    grass2 = class_fraction(world, on_cost2.path[:, 1:], SimClass.GRASS)
+    grass0 = class_fraction(world, on_cost0.path[:, 1:], SimClass.GRASS)
+    assert grass2 < 0.2, f"with grass at cost 2, {grass2:.0%} of the path was on grass"
+    assert grass0 > 0.4, f"with grass at cost 0, only {grass0:.0%} of the path was on grass"
+    assert on_cost0.path_length_m < on_cost2.path_length_m - 1.0, "the straight line is shorter"
+
+
+def test_turns_in_place_when_boxed_in_then_escapes_through_an_opening() -> None:
+    world, start, goal = box_world(opening=False)
+    loop = ClosedLoop(fast_config(), world, start, goal, timeout_s=120.0)
+    loop.run(12.0)
+    assert loop.rt.generator.recoveries >= 2, "nothing is feasible: recovery turns"
+    xy = loop.ep.executed_path()[:, 1:]
+    assert np.hypot(*(xy[-1] - xy[0])) < 0.5, "turning in place, not driving"
+    assert loop.ep.log.collisions == 0
+    yaw_turned = abs(loop.ep.sim.state.yaw_rad - start[2])
+    assert yaw_turned > 0.5 or loop.rt.control.mode == "recovery"
+    open_front(world)
+    loop.run_to_end()
+    r = loop.result()
+    assert r.reached, r.summary()
+    assert r.collisions == 0
