@@ -83,6 +83,7 @@ class LidarSim:
             np.broadcast_to(np.arange(lidar.columns)[:, None], self.slope.shape), self.slope, lidar.columns
         )
         self._sec = np.sqrt(1.0 + self.slope**2)  # (C, B) 3-D range / horizontal range
+        self._inv_r = 1.0 / self.r  # (S,)
         self._cos_az = np.cos(self.col_az)
         self._sin_az = np.sin(self.col_az)
 
@@ -107,21 +108,20 @@ class LidarSim:
         cw = c * self._cos_az - s * self._sin_az  # (C,) column directions in the world
         sw = s * self._cos_az + c * self._sin_az
         r = self.r  # (S,)
-        px = ox + cw[:, None] * r[None, :]  # (C, S)
-        py = oy + sw[:, None] * r[None, :]
         res = world.resolution_m
         h, w = world.shape
         # Every sample (and so every hit) lies inside the world when the scan disc does: no clipping.
         inside = _disc_inside(world, ox, oy, float(r[-1]))
-        ii = (py * (1.0 / res)).astype(np.int32)
-        jj = (px * (1.0 / res)).astype(np.int32)
+        inv = 1.0 / res
+        ii = _cells(oy * inv, sw * inv, r)  # (C, S) row of each sample
+        jj = _cells(ox * inv, cw * inv, r)
         if not inside:
             np.clip(ii, 0, h - 1, out=ii)
             np.clip(jj, 0, w - 1, out=jj)
         flat = ii * np.int32(w) + jj  # (C, S)
         surf = world.surface_m.ravel()[flat]  # (C, S)
         person = add_people_to_profiles(world, t_s, ox, oy, cw, sw, self.r, surf, flat, self.max_range_m)
-        t = (surf - z0) / r[None, :]  # (C, S) slope of each sample seen from the sensor
+        t = np.multiply(surf - z0, self._inv_r)  # (C, S) slope of each sample seen from the sensor
         cm = np.maximum.accumulate(t, axis=1)
         idx = self._search.first(cm)  # (C, B), S = no solid hit
         n_s = r.size
@@ -215,7 +215,7 @@ class LidarSim:
             flat = flat[rng.random(flat.size) >= cfg.dropout]
         col, beam = np.divmod(flat, self.slope.shape[1])
         sec = sec_all.ravel()[flat]
-        rng3 = r_h.ravel()[flat] * sec  # (N,) 3-D range
+        rng3 = r3.ravel()[flat]  # (N,) 3-D range
         if rng is not None and cfg.range_noise_m > 0:
             rng3 = rng3 + rng.normal(0.0, cfg.range_noise_m, rng3.shape)
         rh = rng3 / sec
@@ -301,6 +301,13 @@ def _hit_cells(
     return np.where(vertical, sample_cell, i * np.int32(w) + j)
 
 
+def _cells(o: float, d: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.int32]:
+    """(C, S) int32 ``o + d[c] * r[s]`` truncated: a grid coordinate of every column sample."""
+    p = np.multiply.outer(d, r)
+    p += o
+    return p.astype(np.int32)
+
+
 def _disc_inside(world: World, ox: float, oy: float, radius_m: float) -> bool:
     """Whether the disc of `radius_m` around (ox, oy) lies inside the world, one cell of margin."""
     res = world.resolution_m
@@ -312,27 +319,36 @@ def _disc_inside(world: World, ox: float, oy: float, radius_m: float) -> bool:
 class RowSearch:
     """First sample where a monotone profile row reaches each ray's slope, for fixed rays.
 
-    Ray k belongs to row ``rows[k]`` and has slope ``slope[k]``. Profiles are clipped to
-    +-(max |slope| + 1), which changes no answer, so every row fits one fixed span and the rows
-    are one monotone array; the queries are built once, and `first(cm)` is one `searchsorted`.
+    Ray k belongs to row ``rows[k]`` and has slope ``slope[k]``. The rows are laid end to end in
+    one monotone array, each shifted past the end of the one before (``off[c]``, from the rows'
+    first and last values), and the queries shifted alike, so `first(cm)` is one `searchsorted`.
     """
 
     def __init__(self, rows: NDArray[np.intp], slope: NDArray[np.float64], n_rows: int) -> None:
-        self.rows = rows
-        self.bound = float(np.abs(slope).max()) + 1.0
-        self.span = 2.0 * self.bound + 1.0
-        self.row_off = (np.arange(n_rows, dtype=np.float64) * self.span)[:, None]  # (R, 1)
-        self.q = (slope + rows * self.span).ravel()
+        self.rows = np.ascontiguousarray(rows)
+        self.slope = np.ascontiguousarray(slope, dtype=np.float64)
+        self.n_rows = n_rows
         self.shape = slope.shape
+        self._slope_min = float(self.slope.min())
+        self._slope_max = float(self.slope.max())
         self._n_s = -1
         self._row_start = np.zeros(self.shape, dtype=np.intp)
 
     def first(self, cm: NDArray[np.floating]) -> NDArray[np.intp]:
         """(shape) first sample index with cm[row] >= slope; S (= cm.shape[1]) if none."""
         n_s = cm.shape[1]
-        keys = np.clip(cm, -self.bound, self.bound)
-        keys += self.row_off
-        pos = np.searchsorted(keys.ravel(), self.q, side="left").reshape(self.shape)
+        # Row c spans [cm[c, 0], cm[c, -1]]; shift it by off[c] so it starts 1 above where row c-1
+        # ends (and above every slope of row c-1). Shifts change no answer: a ray of row c can
+        # only land inside row c's keys, or at the end of the row (no hit).
+        lo = np.minimum(cm[:, 0], self._slope_min)
+        hi = np.maximum(cm[:, -1], self._slope_max)
+        gap = np.empty(self.n_rows)
+        gap[0] = -lo[0]
+        gap[1:] = hi[:-1] - lo[1:] + 1.0
+        off = np.cumsum(gap)  # (R,)
+        keys = cm + off[:, None]
+        q = self.slope + off[self.rows]
+        pos = np.searchsorted(keys.ravel(), q.ravel(), side="left").reshape(self.shape)
         if self._n_s != n_s:
             self._n_s, self._row_start = n_s, self.rows * n_s
         pos -= self._row_start
