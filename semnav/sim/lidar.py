@@ -180,21 +180,31 @@ class LidarSim:
         if pairs is None:
             return r_hit, hit, cls, vertical
         col, along, perp2, rad, zc, hh = pairs  # (P,) each, sorted by column
+        # Only the beams inside each canopy's slope box can enter it: a point of the canopy in the
+        # column plane lies at a horizontal range in [near, far] and a height in [bottom, top].
+        r0 = float(self.r[0])
+        near = np.maximum(along - rad, r0)
+        far = np.maximum(along + rad, near)
+        zb, zt = zc - hh - z0, zc + hh - z0
+        lo = np.where(zb > 0, zb / far, zb / near) - 1e-9
+        hi = np.where(zt > 0, zt / near, zt / far) + 1e-9
         m = self.slope[col]  # (P, B)
-        r1 = spheroid_entry(along, perp2, rad, zc, hh, z0, m)  # (P, B), inf = miss
-        starts = np.flatnonzero(np.r_[True, col[1:] != col[:-1]])
-        r_min = np.minimum.reduceat(r1, starts, axis=0)  # (G, B)
-        cols = col[starts]
-        take = (r_min < np.where(hit[cols], r_hit[cols], np.inf)) & (r_min >= self.r[0])
+        pi, bi = np.nonzero((m >= lo[:, None]) & (m <= hi[:, None]))  # (K,) candidate (pair, beam)
+        if pi.size == 0:
+            return r_hit, hit, cls, vertical
+        r1 = spheroid_entry(along[pi], perp2[pi], rad[pi], zc[pi], hh[pi], z0, m[pi, bi][:, None])[:, 0]
+        n_b = self.slope.shape[1]
+        r_min = np.full(r_hit.size, np.inf)
+        np.minimum.at(r_min, col[pi] * n_b + bi, r1)  # nearest canopy entry of each ray
+        take = (r_min < np.where(hit, r_hit, np.inf).ravel()) & (r_min >= r0)
         if not take.any():
             return r_hit, hit, cls, vertical
-        gi, bi = np.nonzero(take)
-        ci = cols[gi]
+        t = np.flatnonzero(take)
         r_hit, hit, cls, vertical = r_hit.copy(), hit.copy(), cls.copy(), vertical.copy()
-        r_hit[ci, bi] = r_min[gi, bi]
-        hit[ci, bi] = True
-        cls[ci, bi] = SimClass.CANOPY
-        vertical[ci, bi] = False
+        r_hit.ravel()[t] = r_min[t]
+        hit.ravel()[t] = True
+        cls.ravel()[t] = SimClass.CANOPY
+        vertical.ravel()[t] = False
         return r_hit, hit, cls, vertical
 
     def _points(
