@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,10 +36,11 @@ class NavaeSource:
 
     name = "navae"
 
-    def __init__(self, cfg: RootConfig, device: str | None = None):
+    def __init__(self, cfg: RootConfig, device: str | None = None, generator: Any = None):
         from semnav.models.inference import load_generator
 
-        self.gen = load_generator(cfg, device)
+        # `generator`: an already built NavaeGenerator (benchmarks with random weights).
+        self.gen = generator if generator is not None else load_generator(cfg, device)
 
     def __call__(self, obs: Observation, seed: int) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         assert obs.goal_polar is not None

@@ -16,6 +16,7 @@ import asyncio
 import contextlib
 import inspect
 import signal
+import sys
 from collections.abc import Awaitable, Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -24,6 +25,8 @@ from runtime.clock import Clock, WallClock
 from runtime.ratekeeper import RateKeeper
 from runtime.task import Task
 from semnav.log import get_logger
+
+GIL_SWITCH_INTERVAL_S = 0.0005
 
 Hook = Callable[[], Any | Awaitable[Any]]
 
@@ -90,6 +93,9 @@ class RealtimeScheduler:
     async def run(self, duration_s: float | None = None) -> str:
         """Run until stopped (signal, request_stop, or `duration_s`). Returns the stop reason."""
         loop = asyncio.get_running_loop()
+        # Worker threads (inference, selection) run Python between their kernels; with CPython's
+        # default 5 ms GIL switch interval the loop could wait that long to run a 50 Hz step.
+        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL_S))
         n_heavy = sum(t.heavy for t in self.tasks)
         self._executor = ThreadPoolExecutor(max_workers=max(1, n_heavy), thread_name_prefix="semnav-heavy")
         installed: list[int] = []

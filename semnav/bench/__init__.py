@@ -23,6 +23,7 @@ CASE_MODULES: list[str] = [
     "semnav.bench.cases_selection",
     "semnav.bench.cases_sim",
     "semnav.bench.cases_recording",
+    "semnav.bench.cases_runtime",
 ]
 
 
