@@ -176,6 +176,7 @@ def _datagen(ctx: BenchContext) -> dict[str, Any]:
             if route is not None and route.t_s[-1] > n * c.labels.sample_dt_s:
                 break
         assert route is not None, "no route found in the bench world"
+        b.samples_of_route(route, 0, 2)  # warm-up: one-time tables (Dijkstra grid layout)
         t0, c0 = time.perf_counter(), time.process_time()
         made = b.samples_of_route(route, 0, n)
         cpu_ms.append((time.process_time() - c0) * 1e3 / max(1, len(made)))
