@@ -29,7 +29,7 @@ from scipy import ndimage
 from semnav.camera import CameraModel
 from semnav.config.schema import SimConfig
 from semnav.sim.classes import ClassTable, SimClass
-from semnav.sim.lidar import add_people_to_profiles, canopy_pairs, range_samples
+from semnav.sim.lidar import add_people_to_profiles, canopy_pairs, grid_cells, range_samples
 from semnav.sim.world import World
 
 F32 = NDArray[np.float32]
@@ -146,6 +146,16 @@ class CameraRenderer:
         ).astype(np.float32)
         self.w_mid = (0.5 * jit + 0.15 * (tex == _TEXTURES.index("leaves"))).astype(np.float32)
         self.w_coarse = (0.6 * jit).astype(np.float32)
+        # (C * TEX * TEX,) per-class premix 1 + w_fine * fine + w_mid * mid: one gather per pixel.
+        self.tex_fine_mid = (
+            (
+                1.0
+                + self.w_fine[:, None] * self.tex_fine.ravel()[None, :]
+                + self.w_mid[:, None] * self.tex_mid.ravel()[None, :]
+            )
+            .astype(np.float32)
+            .ravel()
+        )
         self.tex_id = tex.astype(np.uint8)
         # 16 texels per texture_scale_m; 16 is a power of two, so u16 / 16 is exactly u.
         self.inv_scale16 = (16.0 / tb.texture_scale_m).astype(np.float32)
@@ -209,8 +219,9 @@ class CameraRenderer:
         # Every sample (and so every hit) lies inside the world when the view disc does: no clipping.
         r_max = float(r[-1])
         inside = ox - r_max >= 0 and oy - r_max >= 0 and ox + r_max < ww * res and oy + r_max < hh * res
-        fi = ((oy + sw[:, None] * r[None, :]) * (1.0 / res)).astype(np.int32)  # (K, S)
-        fj = ((ox + cw[:, None] * r[None, :]) * (1.0 / res)).astype(np.int32)
+        inv = 1.0 / res
+        fi = grid_cells(oy * inv, sw * inv, r)  # (K, S) row of each sample
+        fj = grid_cells(ox * inv, cw * inv, r)
         if not inside:
             np.clip(fi, 0, hh - 1, out=fi)
             np.clip(fj, 0, ww - 1, out=fj)
@@ -221,34 +232,42 @@ class CameraRenderer:
         cm = np.maximum.accumulate(t, axis=1)
         idx = self._first_hits(cm)  # (N,)
         n_s = r.size
-        hit = idx < n_s
-        safe = np.minimum(idx, n_s - 1)
-        prev = np.maximum(idx - 1, 0)
-        f1 = self.row_base + safe  # flat (slice, sample) index of the hit sample
-        f0 = self.row_base + prev
+        # Per-pixel work only where something solid is hit (H pixels; the sky skips it).
+        hp = np.flatnonzero(idx < n_s)  # (H,) sorted positions
+        i_h = idx[hp]
+        prev = np.maximum(i_h - 1, 0)
+        f1 = self.row_base[hp] + i_h.astype(np.int32)  # (H,) flat (slice, sample) index of the hit sample
+        f0 = f1 - (i_h > 0)
         t1 = t.ravel()[f1]
         t0 = cm.ravel()[f0]
-        frac = np.clip((self.slope32 - t0) / np.maximum(t1 - t0, np.float32(1e-6)), 0.0, 1.0)
-        frac[idx == 0] = 1.0
-        r_hit = self.r32[prev] + frac * self.dr32[prev]  # (N,) float32
+        frac = np.clip((self.slope32[hp] - t0) / np.maximum(t1 - t0, np.float32(1e-6)), 0.0, 1.0)
+        frac[i_h == 0] = 1.0
+        r_h = self.r32[prev] + frac * self.dr32[prev]  # (H,) float32
         surf_f = surf.ravel()
-        cell1 = flat.ravel()[f1]
-        vertical = (surf_f[f1] - surf_f[f0]) > 0.05
+        vert_h = (surf_f[f1] - surf_f[f0]) > 0.05
         # Class of each hit: the cell under the refined ground point, or the face's own sample.
-        ps = self.pix_slice
-        gi = ((oy + sw[ps] * r_hit) * (1.0 / res)).astype(np.int32)
-        gj = ((ox + cw[ps] * r_hit) * (1.0 / res)).astype(np.int32)
+        ps = self.pix_slice[hp]
+        gi = ((oy + sw[ps] * r_h) * inv).astype(np.int32)
+        gj = ((ox + cw[ps] * r_h) * inv).astype(np.int32)
         if not inside:
             np.clip(gi, 0, hh - 1, out=gi)
             np.clip(gj, 0, ww - 1, out=gj)
-        cell = np.where(vertical, cell1, gi * np.int32(ww) + gj)
-        cls = world.cls.ravel()[cell]
+        cell = np.where(vert_h, flat.ravel()[f1], gi * np.int32(ww) + gj)
+        cls_h = world.cls.ravel()[cell]
         if person.any():
-            cls = np.where(person.ravel()[f1], np.uint8(SimClass.PERSON), cls)
+            cls_h = np.where(person.ravel()[f1], np.uint8(SimClass.PERSON), cls_h)
+        n = self.slope.size
+        r_hit = np.full(n, np.inf, dtype=np.float32)
+        r_hit[hp] = r_h
+        cls = np.full(n, SimClass.SKY, dtype=np.uint8)
+        cls[hp] = cls_h
+        vertical = np.zeros(n, dtype=bool)
+        vertical[hp] = vert_h
+        hit = np.zeros(n, dtype=bool)
+        hit[hp] = True
         # Canopies (exact spheroids), only in each canopy's angular box.
-        r_solid = np.where(hit, r_hit, np.float32(np.inf))
-        canopy = self._canopy(world, ox, oy, yaw, z0, r_solid)  # (N,) entry range, inf = none
-        in_canopy = canopy < r_solid
+        canopy = self._canopy(world, ox, oy, yaw, z0, r_hit)  # (N,) entry range, inf = none
+        in_canopy = canopy < r_hit
         if in_canopy.any():
             r_hit = np.where(in_canopy, canopy, r_hit).astype(np.float32)
             hit |= in_canopy
@@ -342,8 +361,7 @@ class CameraRenderer:
         v16 = (np.where(vert, hz, hy) if any_vert else hy) * inv16
         t_uv = (v16.astype(np.int32) & (_TEX - 1)) * _TEX + (u16.astype(np.int32) & (_TEX - 1))
         t_c = ((hy * 2).astype(np.int32) & (_TEX - 1)) * _TEX + ((hx * 2).astype(np.int32) & (_TEX - 1))
-        bright = 1.0 + self.w_fine[c] * self.tex_fine.ravel()[t_uv]
-        bright += self.w_mid[c] * self.tex_mid.ravel()[t_uv]
+        bright = self.tex_fine_mid[c.astype(np.int32) * (_TEX * _TEX) + t_uv]  # 1 + fine + mid noise
         bright += self.w_coarse[c] * self.tex_coarse.ravel()[t_c]
         tid = self.tex_id[c]
         # Joints of tiles and bricks, treads of stairs, windows of buildings: only where present.

@@ -113,8 +113,8 @@ class LidarSim:
         # Every sample (and so every hit) lies inside the world when the scan disc does: no clipping.
         inside = _disc_inside(world, ox, oy, float(r[-1]))
         inv = 1.0 / res
-        ii = _cells(oy * inv, sw * inv, r)  # (C, S) row of each sample
-        jj = _cells(ox * inv, cw * inv, r)
+        ii = grid_cells(oy * inv, sw * inv, r)  # (C, S) row of each sample
+        jj = grid_cells(ox * inv, cw * inv, r)
         if not inside:
             np.clip(ii, 0, h - 1, out=ii)
             np.clip(jj, 0, w - 1, out=jj)
@@ -311,7 +311,7 @@ def _hit_cells(
     return np.where(vertical, sample_cell, i * np.int32(w) + j)
 
 
-def _cells(o: float, d: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.int32]:
+def grid_cells(o: float, d: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.int32]:
     """(C, S) int32 ``o + d[c] * r[s]`` truncated: a grid coordinate of every column sample."""
     p = np.multiply.outer(d, r)
     p += o
