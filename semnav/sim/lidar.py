@@ -341,8 +341,13 @@ class RowSearch:
         self.shape = slope.shape
         self._slope_min = float(self.slope.min())
         self._slope_max = float(self.slope.max())
+        # Queries in ascending (row, slope) order: numpy's search then narrows from the last answer.
+        flat_rows, flat_slope = self.rows.ravel(), self.slope.ravel()
+        self._perm = np.lexsort((flat_slope, flat_rows))  # sorted position -> ray
+        self._q_rows = flat_rows[self._perm]
+        self._q_slope = flat_slope[self._perm]
         self._n_s = -1
-        self._row_start = np.zeros(self.shape, dtype=np.intp)
+        self._row_start = np.zeros(self._q_rows.shape, dtype=np.intp)
 
     def first(self, cm: NDArray[np.floating]) -> NDArray[np.intp]:
         """(shape) first sample index with cm[row] >= slope; S (= cm.shape[1]) if none."""
@@ -357,12 +362,14 @@ class RowSearch:
         gap[1:] = hi[:-1] - lo[1:] + 1.0
         off = np.cumsum(gap)  # (R,)
         keys = cm + off[:, None]
-        q = self.slope + off[self.rows]
-        pos = np.searchsorted(keys.ravel(), q.ravel(), side="left").reshape(self.shape)
+        pos = np.searchsorted(keys.ravel(), self._q_slope + off[self._q_rows], side="left")
         if self._n_s != n_s:
-            self._n_s, self._row_start = n_s, self.rows * n_s
+            self._n_s, self._row_start = n_s, self._q_rows * n_s
         pos -= self._row_start
-        return np.minimum(pos, n_s, out=pos)
+        np.minimum(pos, n_s, out=pos)
+        out = np.empty(pos.size, dtype=np.intp)
+        out[self._perm] = pos
+        return out.reshape(self.shape)
 
 
 def canopy_pairs(
