@@ -46,6 +46,11 @@ class CameraFrame:
     classes: NDArray[np.uint8]  # (H, W) ground-truth class id (sky = 0)
     depth_m: F32  # (H, W) distance along the ray [m], inf for sky
 
+    @property
+    def depth(self) -> F32:
+        """Alias of `depth_m`."""
+        return self.depth_m
+
 
 @dataclass(frozen=True)
 class _Cast:

@@ -93,3 +93,9 @@ def test_scaled_camera_keeps_the_geometry(cfg: RootConfig) -> None:
     for bad in (0.0, -1.0, 5.0):
         with pytest.raises(ValueError, match="factor"):
             scaled_camera(cam, bad)
+
+
+def test_frame_depth_alias(cfg: RootConfig) -> None:
+    cam = scaled_camera(CameraModel.from_config(cfg.camera), 0.1)
+    frame = CameraRenderer(cam, cfg.sim).render(flat_world(20.0), (10.0, 10.0, 0.0), rgb=False)
+    assert frame.depth is frame.depth_m and frame.rgb is None
