@@ -83,3 +83,22 @@ def test_cli_bad_input(tmp_path: Path) -> None:
         timeout=60,
     )
     assert r.returncode == 2 and "manifest" in r.stderr
+
+
+@pytest.mark.slow
+def test_same_set_for_any_number_of_workers(small_set: Path, tmp_path: Path, cfg: RootConfig) -> None:
+    generate_dataset(
+        cfg,
+        tmp_path,
+        n_worlds=2,
+        samples_per_world=6,
+        seed=5,
+        world_size_m=70.0,
+        workers=2,
+        show_progress=False,
+    )
+    a, b = SampleDataset(small_set), SampleDataset(tmp_path)
+    assert len(a) == len(b) == 12
+    for i in range(len(a)):
+        for k, v in a[i].items():
+            np.testing.assert_array_equal(v, b[i][k], err_msg=k)
