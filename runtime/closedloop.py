@@ -8,6 +8,7 @@ the robot collides, or the time runs out.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,6 +21,7 @@ from runtime.simulated import SimScheduler
 from runtime.tasks.simworld import SimWorldTask
 from semnav.config.schema import RootConfig
 from semnav.geometry import Pose2D
+from semnav.perception.oracle import OracleSegmenter
 from semnav.perception.segmenter import Segmenter, build_segmenter
 from semnav.sim.classes import ClassTable
 from semnav.sim.episode import SimEpisode
@@ -64,6 +66,14 @@ class EpisodeResult:
         }
 
 
+def reader_lidar_range_m(cfg: RootConfig) -> float:
+    """The farthest any task reads a LiDAR return: the elevation map's far corner or the cloud
+    crop of NaVAE's input, plus a margin. The simulated LiDAR casts no farther."""
+    e = cfg.elevation
+    corner = math.hypot(e.x_min_m + e.length_m, 0.5 * e.width_m)
+    return min(cfg.lidar.max_range_m, max(corner, cfg.labels.cloud_max_range_m) + 1.0)
+
+
 class ClosedLoop:
     """The runtime tasks and the simulated robot under one discrete-event scheduler.
 
@@ -86,13 +96,14 @@ class ClosedLoop:
         sensor_hz: dict[str, float] | None = None,
         keep_candidates: bool = False,
         record_commands: bool = False,
+        camera_scale: float = 1.0,
     ):
         self.cfg = cfg
         self.clock = SimClock()
         seg = segmenter or build_segmenter(cfg.segmentation, ClassTable(cfg.sim))
         src = source or make_source(cfg)
         self.rt = Runtime(cfg, self.clock, seg, src, seed=seed)
-        self.ep = SimEpisode(cfg, world, start, goal_xy, seed=seed)
+        self.ep = SimEpisode(cfg, world, start, goal_xy, seed=seed, lidar_range_m=reader_lidar_range_m(cfg))
         # Render a sensor only as often as a task reads it: the observation task takes the latest
         # cloud at its rate, segmentation the latest image at its rate. The sim task runs first at
         # each tick, so a frame rendered at t is the one the reader snapshots at t. `sensor_hz`
@@ -114,6 +125,9 @@ class ClosedLoop:
             timeout_s=timeout_s,
             faults=faults,
             record_commands=record_commands,
+            # The oracle reads only the class image: no RGB shading (evaluation speed).
+            camera_rgb=not isinstance(seg, OracleSegmenter),
+            camera_scale=camera_scale,
         )
         self.sched = SimScheduler(
             [self.sim_task, *self.rt.tasks], clock=self.clock, latency_mode=cfg.latency.mode
@@ -203,10 +217,26 @@ def run_episode(
     faults: dict[str, Any] | None = None,
     sensor_hz: dict[str, float] | None = None,
     keep_candidates: bool = False,
+    camera_scale: float = 1.0,
 ) -> EpisodeResult:
-    """One closed-loop episode to its end (goal reached, collision or timeout)."""
+    """One closed-loop episode to its end (goal reached, collision or timeout).
+
+    `camera_scale` < 1 renders the simulated camera at that fraction of its resolution and
+    upsamples it (nearest): cheaper, and the runtime still sees the configured camera.
+    """
     loop = ClosedLoop(
-        cfg, world, start, goal_xy, timeout_s, seed, segmenter, source, faults, sensor_hz, keep_candidates
+        cfg,
+        world,
+        start,
+        goal_xy,
+        timeout_s,
+        seed,
+        segmenter,
+        source,
+        faults,
+        sensor_hz,
+        keep_candidates,
+        camera_scale=camera_scale,
     )
     loop.run_to_end()
     return loop.result()

@@ -74,7 +74,10 @@ class ObservationTask(Task):
         pts = pts[finite]
         if len(pts) == 0:
             self.empty_clouds += 1
-        vox, _ = voxelise(pts, self.cfg.model.voxel_m, self.cfg.model.n_points, self.rng)
+        # Cropped as the training clouds were (semnav.data.datagen), so NaVAE sees what it learnt.
+        vox, _ = voxelise(
+            pts, self.cfg.model.voxel_m, self.cfg.model.n_points, self.rng, self.cfg.labels.cloud_max_range_m
+        )
         self.clouds.append((vox, pose))
 
     def _goal_odom(self, pose: Pose2D) -> tuple[float, float] | None:

@@ -34,6 +34,8 @@ class SimWorldTask(Task):
         timeout_s: float | None = None,
         faults: dict[str, Any] | None = None,
         record_commands: bool = False,
+        camera_rgb: bool = True,
+        camera_scale: float = 1.0,
     ):
         super().__init__(rate_hz=physics_hz)
         self.ep = episode
@@ -53,6 +55,11 @@ class SimWorldTask(Task):
         self.goal_sent = False
         self.record_commands = record_commands
         self.applied: list[tuple[float, float, float]] = []  # (t, v, w) applied to the robot
+        # camera_rgb=False: the segmenter reads only the ground-truth classes (the oracle), so the
+        # frame is rendered without shading and the image slot gets a black frame of the right size.
+        self.camera_rgb = camera_rgb
+        self.camera_scale = camera_scale
+        self._black: np.ndarray | None = None
 
     def _fault(self, name: str, now: float) -> str | None:
         f = self.faults.get(name)
@@ -84,9 +91,14 @@ class SimWorldTask(Task):
                     pts = np.full_like(pts, nan)
             self.deliver("lidar", PointCloud(pts, now, "base"))
         if due["camera"] and (f := self._fault("camera", now)) != "drop":
-            frame = self.ep.camera_frame()
+            frame = self.ep.camera_frame(rgb=self.camera_rgb, scale=self.camera_scale)
+            rgb = frame.rgb
+            if rgb is None:
+                if self._black is None or self._black.shape[:2] != frame.classes.shape:
+                    self._black = np.zeros((*frame.classes.shape, 3), np.uint8)
+                rgb = self._black
             self.deliver("gt_classes", ClassImage(frame.classes, now))
-            self.deliver("camera", CameraImage(frame.rgb, now if f != "nan" else nan))
+            self.deliver("camera", CameraImage(rgb, now if f != "nan" else nan))
         for k, is_due in due.items():
             if is_due:
                 self._next[k] = max(self._next[k] + self.periods[k], now - 1e-9)

@@ -14,14 +14,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import partial
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from semnav.config.schema import RootConfig
 from semnav.geometry import Pose2D
-from semnav.sim.camera_render import CameraFrame
-from semnav.sim.lidar import LidarScan
+from semnav.sim.camera_render import CameraFrame, CameraRenderer, scaled_camera
+from semnav.sim.lidar import LidarScan, LidarSim
 from semnav.sim.simulator import OdomReading, Simulator
 from semnav.sim.world import World
 
@@ -42,6 +44,7 @@ class SimEpisode:
         start: tuple[float, float, float],
         goal_xy: tuple[float, float],
         seed: int = 0,
+        lidar_range_m: float | None = None,
     ):
         self.cfg = cfg
         self.world = world
@@ -50,6 +53,9 @@ class SimEpisode:
         self.goal_xy = (float(goal_xy[0]), float(goal_xy[1]))
         g = Pose2D(*self.sim.odom_origin()).to_base(np.asarray(self.goal_xy, dtype=np.float64))
         self.goal_odom = (float(g[0]), float(g[1]))
+        self._renderers: dict[float, CameraRenderer] = {}
+        if lidar_range_m is not None:  # only as far as a reader looks (evaluation speed)
+            self.sim.lidar = LidarSim(cfg.lidar, cfg.sim, max_range_m=lidar_range_m)
         self.log = EpisodeLog()
         self.log.path.append((0.0, *self.sim.state.pose))
 
@@ -65,8 +71,22 @@ class SimEpisode:
     def lidar_scan(self) -> LidarScan:
         return self.sim.lidar_scan()
 
-    def camera_frame(self) -> CameraFrame:
-        return self.sim.render_camera()
+    def camera_frame(self, rgb: bool = True, scale: float = 1.0) -> CameraFrame:
+        """The camera frame at the true pose. `rgb=False` renders only the class and depth images
+        (what the oracle segmenter reads); `scale` < 1 renders them at that fraction of the
+        resolution with the same lens and upsamples them (nearest) to the camera's size."""
+        if rgb and scale == 1.0:
+            return self.sim.render_camera()
+        r = self._renderers.get(scale)
+        if r is None:
+            cam = self.sim.camera if scale == 1.0 else scaled_camera(self.sim.camera, scale)
+            r = self._renderers[scale] = CameraRenderer(cam, self.cfg.sim)
+        f = r.render(self.world, self.sim.state.pose, self.sim.t_s, rgb=rgb)
+        if scale == 1.0:
+            return f
+        size = (self.sim.camera.width_px, self.sim.camera.height_px)
+        up = partial(cv2.resize, dsize=size, interpolation=cv2.INTER_NEAREST)
+        return CameraFrame(None if f.rgb is None else up(f.rgb), up(f.classes), up(f.depth))
 
     def odometry(self) -> OdomReading:
         return self.sim.odometry()
