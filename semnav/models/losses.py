@@ -53,17 +53,20 @@ def plain_nll(ll: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return -masked_mean(ll, mask)
 
 
-def smooth_cost_map(cost: torch.Tensor, sigma_px: float) -> torch.Tensor:
+def smooth_cost_map(cost: torch.Tensor, sigma_px: float, off_map: float = 0.0) -> torch.Tensor:
     """GK(M_sem): the Gaussian-kernel-smoothed semantic (non-traversability) map, (B, H, W).
 
     Smoothing is done once per sample, before bilinear sampling at the waypoints (eq. col-loss).
-    Off-map cells count as free (zero padding, also when sampling).
+    The map is padded with `off_map` (the cost of cells beyond its edge), the value
+    `collision_loss` must be given for points off the map too.
     """
-    return gaussian_blur(cost, sigma_px)
+    if off_map == 0.0:
+        return gaussian_blur(cost, sigma_px)
+    return gaussian_blur(cost - off_map, sigma_px) + off_map
 
 
 def collision_loss(
-    positions_m: torch.Tensor, smoothed_cost: torch.Tensor, geometry: MapGeometry
+    positions_m: torch.Tensor, smoothed_cost: torch.Tensor, geometry: MapGeometry, off_map: float = 0.0
 ) -> torch.Tensor:
     """L_col = log( sum_{p in y'} GK(M_sem)(p) ) (Sec. III-A.4, eq. col-loss).
 
@@ -71,11 +74,14 @@ def collision_loss(
     cells and up to 1 on non-traversable ones, read bilinearly (torch grid_sample) so the gradient
     pushes waypoints downhill. The sum is shifted by 1 (log(1 + sum)) so a path on free cells scores
     exactly 0 and the log stays finite. Returns (B,) averaged over the S paths.
+
+    Waypoints off the map cost `off_map` (use the value the map was smoothed with). It must not be
+    0 when on-map terrain costs more than 0: a free outside lets the decoder escape L_col by
+    leaving the map (driving backwards behind its rear edge), which is what training did with 0.
     """
     b, s, t, _ = positions_m.shape
-    vals = sample_map(smoothed_cost, positions_m.reshape(b, s * t, 2), geometry, padding="zeros").reshape(
-        b, s, t
-    )
+    pts = positions_m.reshape(b, s * t, 2)
+    vals = (sample_map(smoothed_cost - off_map, pts, geometry, padding="zeros") + off_map).reshape(b, s, t)
     vals = vals.clamp(min=0.0)
     return torch.log1p(vals.sum(dim=-1)).mean(dim=-1)
 

@@ -87,14 +87,20 @@ def split_by_world(
 
 
 def collision_maps(
-    classes: np.ndarray, strict: np.ndarray, preferred: np.ndarray, soft_weight: float, sigma_px: float
+    classes: np.ndarray,
+    strict: np.ndarray,
+    preferred: np.ndarray,
+    soft_weight: float,
+    sigma_px: float,
+    off_map: float = 0.0,
 ) -> torch.Tensor:
     """GK(M_sem) for eq. col-loss from (N, G, G) class ids: strict = 1, soft = soft_weight,
-    preferred = 0, then Gaussian-smoothed. `strict`/`preferred` are (C,) bool per class id."""
+    preferred = 0, then Gaussian-smoothed with the outside of the map at `off_map`.
+    `strict`/`preferred` are (C,) bool per class id."""
     m = np.where(strict[classes], 1.0, np.where(preferred[classes], 0.0, soft_weight)).astype(np.float32)
     out = []
     for i in range(0, len(m), 256):
-        out.append(smooth_cost_map(torch.from_numpy(m[i : i + 256]), sigma_px))
+        out.append(smooth_cost_map(torch.from_numpy(m[i : i + 256]), sigma_px, off_map))
     return torch.cat(out) if out else torch.zeros(0, *m.shape[1:])
 
 
@@ -190,6 +196,7 @@ def build_navae_tensors(
     preferred: np.ndarray,
     soft_weight: float,
     sigma_px: float,
+    off_map: float = 0.0,
 ) -> NavaeTensors:
     classes = arrays["semmap_classes"].astype(np.int64)
     return NavaeTensors(
@@ -199,7 +206,7 @@ def build_navae_tensors(
         goal=torch.from_numpy(np.nan_to_num(arrays["goal_polar"])).float(),
         futures=torch.from_numpy(np.nan_to_num(arrays["futures"])).float(),
         future_mask=torch.from_numpy(arrays["future_mask"].astype(bool)),
-        col_map=collision_maps(classes, strict, preferred, soft_weight, sigma_px),
+        col_map=collision_maps(classes, strict, preferred, soft_weight, sigma_px, off_map),
         strict_map=torch.from_numpy(strict[classes]),
         nontrav_map=torch.from_numpy(~preferred[classes]),
     )

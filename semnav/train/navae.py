@@ -5,6 +5,8 @@ One step, for a batch of B samples with up to M ground-truth futures each:
   * posterior: z_q^m ~ q_phi(z | x, y_m) for every m, each decoded; log p(y_m | z_q^m, x) -> (B, M)
   * KL(p_theta || q_phi^m)                                                            -> (B, M)
   * L_col on the prior sample's mean waypoints over GK(M_sem)                          -> (B,)
+    (off the local semantic map a waypoint costs like soft terrain, not nothing: with a free
+    outside the decoder learned to drive backwards off the map's rear edge to zero L_col)
   * L_total = beta KL + L_recon + lambda L_col (semnav.models.losses.combine_losses), with
     L_recon log-mean-exp (loss = lme) or the MUSE-VAE ELBO (loss = musevae, the BaseL ablation),
     and lambda L_col dropped for NoCol (collision_loss = false).
@@ -79,11 +81,14 @@ class NavaeLoss(nn.Module):
 
     TERMS = ("total", "recon_prior", "recon_post", "kl", "col")
 
-    def __init__(self, navae: NaVAE, weights: LossWeights, col_geometry: MapGeometry) -> None:
+    def __init__(
+        self, navae: NaVAE, weights: LossWeights, col_geometry: MapGeometry, col_off_map: float = 0.0
+    ) -> None:
         super().__init__()
         self.navae = navae
         self.weights = weights
         self.col_geometry = col_geometry
+        self.col_off_map = col_off_map  # GK(M_sem) beyond the map's edge (as in build_navae_tensors)
 
     def forward(self, b: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """Returns (total loss (), the LossTerms stacked (5,))."""
@@ -99,10 +104,10 @@ class NavaeLoss(nn.Module):
         ll_post = m.position_log_likelihood(dec_q, b["futures"])  # (B, M)
         kl = kl_diag_gaussians(ctx.mu_p.unsqueeze(1), ctx.logvar_p.unsqueeze(1), mu_q, logvar_q)  # (B, M)
         if self.weights.use_collision:
-            col = collision_loss(dec_p.positions_m, b["col_map"], self.col_geometry)  # (B,)
+            col = collision_loss(dec_p.positions_m, b["col_map"], self.col_geometry, self.col_off_map)  # (B,)
         else:
             with torch.no_grad():
-                col = collision_loss(dec_p.positions_m, b["col_map"], self.col_geometry)
+                col = collision_loss(dec_p.positions_m, b["col_map"], self.col_geometry, self.col_off_map)
         terms = combine_losses(ll_prior, ll_post, kl, col, b["future_mask"], self.weights)
         return terms.total, torch.stack([getattr(terms, k).detach() for k in self.TERMS])
 
@@ -166,6 +171,7 @@ def load_navae_tensors(
         np.asarray(job.preferred_classes),
         job.collision_soft_weight,
         job.collision_sigma_px,
+        off_map=job.collision_soft_weight,  # beyond the local map: unknown, costed like soft terrain
     )
     return tensors, arrays["world_index"], semmap_geometry(data)
 
@@ -192,7 +198,7 @@ def train_navae(job: NavaeJob, info: DistInfo) -> dict[str, Any]:
     weights = LossWeights(
         beta=job.beta_start, collision=job.collision_weight, loss=job.loss, use_collision=job.collision
     )
-    loss_module = NavaeLoss(navae, weights, col_geometry)
+    loss_module = NavaeLoss(navae, weights, col_geometry, col_off_map=job.collision_soft_weight)
     trainable: nn.Module = DDP(loss_module) if info.enabled else loss_module
 
     def set_beta(epoch: float) -> None:

@@ -107,3 +107,20 @@ def test_beta_schedule() -> None:
     assert beta_at(4.9, 0.0, 1.0, 5, 10) == 0.0
     assert abs(beta_at(10, 0.0, 1.0, 5, 10) - 0.5) < 1e-9
     assert beta_at(100, 0.0, 1.0, 5, 10) == 1.0
+
+
+def test_leaving_the_map_does_not_escape_the_collision_loss() -> None:
+    # All soft terrain (0.25): a path forward over it must not cost more than one that drives
+    # backwards off the map's rear edge (x < -1 m), which read as free before the fix.
+    soft = 0.25
+    cmap = smooth_cost_map(torch.full((1, 90, 90), soft), 2.0, off_map=soft)
+    t = torch.arange(1, 13, dtype=torch.float32)
+    forward = torch.stack([t, torch.zeros(12)], -1)
+    backward = torch.stack([-t, torch.zeros(12)], -1)
+    paths = torch.stack([forward, backward]).unsqueeze(0)  # (1, 2, 12, 2)
+    fwd = collision_loss(paths[:, :1], cmap, GEO, off_map=soft)
+    bwd = collision_loss(paths[:, 1:], cmap, GEO, off_map=soft)
+    assert abs(float(fwd) - float(bwd)) < 1e-4
+    assert abs(float(cmap[0, 0, 0]) - soft) < 1e-5  # the padding does not fade the edges to free
+    # with a free outside (the old behaviour) going backwards would win by a wide margin
+    assert float(collision_loss(paths[:, 1:], smooth_cost_map(torch.full((1, 90, 90), soft), 2.0), GEO)) < 0.1
