@@ -73,6 +73,7 @@ elevation:
   x_min_m: -1.0
   resolution_m: 0.1
   canopy_factor: 1.5
+  memory_s: 3.0
 
 collision:
   theta_max_deg: 25.0

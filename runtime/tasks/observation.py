@@ -21,7 +21,7 @@ from runtime.slots import SlotBoard
 from runtime.state import ElevationState, GoalState, Observation
 from runtime.task import Task
 from semnav.config.schema import RootConfig
-from semnav.control.obstacles import obstacle_map_from_heights
+from semnav.control.obstacles import ObstacleMap, obstacle_map_from_heights, with_obstacles
 from semnav.data.voxel import voxelise
 from semnav.geometry import Pose2D, enu_from_latlon, goal_polar, planar_to_matrix4, transform_points3
 from semnav.messages import GpsFix, GpsGoal, Odometry, PointCloud
@@ -32,6 +32,31 @@ BASE_FRAMES = ("base", "base_link", "base_footprint")
 
 def odom_pose(o: Odometry) -> Pose2D:
     return Pose2D(o.x_m, o.y_m, o.yaw_rad)
+
+
+def remember_obstacles(
+    new: ObstacleMap, known: np.ndarray, old: ObstacleMap | None, now: float, memory_s: float
+) -> ObstacleMap:
+    """Obstacle cells of earlier scans that the newest scan does not see (its cell has no return,
+    e.g. in the LiDAR's near blind ring) stay obstacles for `memory_s` after they were last seen,
+    moved into the new base frame with odometry. Obstacles are only ever detected within one
+    scan, so the unknown height offset between scans (2-D odometry has no z) never makes one."""
+    seen = np.where(new.obstacle, np.float32(now), np.float32(-np.inf)).astype(np.float32)
+    if old is not None and old.seen_s is not None and memory_s > 0:
+        ix, iy = np.nonzero(old.obstacle & (old.seen_s >= now - memory_s))
+        if ix.size:
+            r = old.resolution_m
+            centres = np.stack([old.x_min_m + (ix + 0.5) * r, old.y_min_m + (iy + 0.5) * r], axis=1)
+            xy = new.pose.to_base(old.pose.to_odom(centres))
+            jx = np.floor((xy[:, 0] - new.x_min_m) / new.resolution_m).astype(np.int64)
+            jy = np.floor((xy[:, 1] - new.y_min_m) / new.resolution_m).astype(np.int64)
+            h, w = new.obstacle.shape
+            ok = (jx >= 0) & (jx < h) & (jy >= 0) & (jy < w)
+            jx, jy, t = jx[ok], jy[ok], old.seen_s[ix[ok], iy[ok]]
+            unseen = ~known[jx, jy]
+            seen[jx[unseen], jy[unseen]] = np.maximum(seen[jx[unseen], jy[unseen]], t[unseen])
+    obstacle = np.isfinite(seen)
+    return with_obstacles(new, obstacle, seen)
 
 
 class ObservationTask(Task):
@@ -45,6 +70,7 @@ class ObservationTask(Task):
         self.T_base_lidar = np.asarray(cfg.lidar.T_base_lidar, dtype=np.float64)
         self.rng = np.random.default_rng(seed)
         self.clouds: deque[tuple[np.ndarray, Pose2D]] = deque(maxlen=cfg.model.n_clouds)
+        self.raw: tuple[np.ndarray, Pose2D, float] | None = None  # newest full cloud (base frame)
         self.history: deque[tuple[float, Pose2D, float]] = deque(maxlen=cfg.model.history_states)
         self._lidar_seq = 0
         self._next_history_t = -math.inf
@@ -64,7 +90,8 @@ class ObservationTask(Task):
         if now >= self._next_history_t:
             self.history.append((now, pose, odom.value.v_mps))
             self._next_history_t = now + self.cfg.model.history_dt_s - 1e-6
-        return pose, list(self.clouds), list(self.history), self._goal_odom(pose)
+        prev = self.board["elevation"].value
+        return pose, list(self.clouds), list(self.history), self._goal_odom(pose), self.raw, prev
 
     def _add_cloud(self, cloud: PointCloud, pose: Pose2D) -> None:
         pts = cloud.points
@@ -75,6 +102,7 @@ class ObservationTask(Task):
         if len(pts) == 0:
             self.empty_clouds += 1
         # Cropped as the training clouds were (semnav.data.datagen), so NaVAE sees what it learnt.
+        self.raw = (pts, pose, cloud.stamp_s)
         vox, _ = voxelise(
             pts, self.cfg.model.voxel_m, self.cfg.model.n_points, self.rng, self.cfg.labels.cloud_max_range_m
         )
@@ -99,15 +127,13 @@ class ObservationTask(Task):
     def compute(self, inputs: Any, now: float) -> Any:
         if inputs is None:
             return None
-        pose, clouds, history, goal = inputs
+        pose, clouds, history, goal, raw, prev = inputs
         n_l, n_p = self.cfg.model.n_clouds, self.cfg.model.n_points
         out = np.zeros((n_l, n_p, 4), np.float32)
-        merged = []
         for k, (vox, cpose) in enumerate(clouds):
             T = planar_to_matrix4(cpose.relative_to(pose))
             moved = transform_points3(vox, T)
             out[n_l - len(clouds) + k] = moved
-            merged.append(moved)
         # Before N_l clouds exist, repeat the oldest so the network sees real points, not zeros.
         for k in range(n_l - len(clouds)):
             out[k] = out[n_l - len(clouds)] if clouds else 0.0
@@ -115,11 +141,15 @@ class ObservationTask(Task):
         polar = goal_polar(pose, goal) if goal is not None else None
         obs = Observation(pose, now, out, states, goal, polar, len(clouds))
         elev = None
-        if merged:
-            pts = np.concatenate(merged)
+        if raw is not None:
+            # The full newest scan (not the voxelised network input), moved to the current pose.
+            pts, cpose, _ = raw
+            pts = transform_points3(pts, planar_to_matrix4(cpose.relative_to(pose)))
             emap = build_elevation_map(pts, self.cfg.elevation, self.cfg.robot.height_m)
             x0, y0 = emap.origin_m
             omap = obstacle_map_from_heights(emap.height_m, x0, y0, emap.resolution_m, pose)
+            prev_om = prev.obstacles if prev is not None else None
+            omap = remember_obstacles(omap, emap.known, prev_om, now, self.cfg.elevation.memory_s)
             elev = ElevationState(emap, omap, pose, now)
         return obs, elev
 

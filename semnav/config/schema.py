@@ -136,6 +136,10 @@ class ElevationConfig(Section):
     x_min_m: float = -1.0  # rear edge, so the footprint at the origin is on the map
     resolution_m: float = Field(0.1, gt=0)
     canopy_factor: float = Field(1.5, gt=0)  # points above factor x robot height are ignored
+    # The local planner's obstacle cells that the newest scan does not see stay for this long [s]
+    # (moved with odometry): the LiDAR's near blind ring (~2.8 m for an OS1-64 at 0.85 m) would
+    # otherwise forget an obstacle just as the robot reaches it. 0 = single-scan obstacles.
+    memory_s: float = Field(3.0, ge=0)
 
 
 class UnknownPolicy(Section):

@@ -84,6 +84,12 @@ class DWAPlanner:
             clr = np.full(v.shape, 1e3)
         margin = 0.5 * self.robot.footprint_m + self.cfg.clearance_m
         admissible = clr > margin
+        if obstacles is not None and not admissible.any():
+            # Already inside the soft margin (e.g. at a corner): admit what keeps the clearance it
+            # has, still clear of the footprint's half-diagonal, so the robot can leave the corner.
+            here = float(obstacles.clearance_at(obstacles.pose.to_base(pose.to_odom(np.zeros((1, 2)))))[0])
+            hard = 0.5 * math.sqrt(2.0) * self.robot.footprint_m
+            admissible = (clr >= min(here, margin) - 0.02) & (clr > hard)
         # Slower samples are safe longer: also admit stopping in place when nothing else is.
         clear_term = 1.0 / np.maximum(clr - margin, 0.05)
         speed = v / max(self.cfg.cruise_speed_mps, 1e-3)

@@ -8,7 +8,7 @@ sees. `clearance_m` is the distance from each cell to the nearest obstacle cell.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -25,6 +25,7 @@ class ObstacleMap:
     y_min_m: float
     resolution_m: float
     pose: Pose2D  # odom pose of the base frame the map is in
+    seen_s: NDArray[np.float32] | None = None  # (H, W) when each obstacle cell was last seen; -inf: free
 
     def clearance_at(self, xy_base: NDArray[np.floating]) -> NDArray[np.float32]:
         """Clearance [m] at base-frame points (..., 2) of `self.pose`; off the map counts as clear."""
@@ -35,6 +36,19 @@ class ObstacleMap:
         out = np.full(ix.shape, np.float32(1e3), dtype=np.float32)
         out[inside] = self.clearance_m[ix[inside], iy[inside]]
         return out
+
+
+def clearance_from(obstacle: NDArray[np.bool_], resolution_m: float) -> NDArray[np.float32]:
+    """(H, W) distance [m] from each cell to the nearest obstacle cell (1 km if there is none)."""
+    if not obstacle.any():
+        return np.full(obstacle.shape, 1e3, dtype=np.float32)
+    free = (~obstacle).astype(np.uint8)
+    return cv2.distanceTransform(free, cv2.DIST_L2, 5).astype(np.float32) * resolution_m
+
+
+def with_obstacles(m: ObstacleMap, obstacle: NDArray[np.bool_], seen_s: NDArray[np.float32]) -> ObstacleMap:
+    """The same grid with another obstacle mask (and its clearance recomputed)."""
+    return replace(m, obstacle=obstacle, clearance_m=clearance_from(obstacle, m.resolution_m), seen_s=seen_s)
 
 
 def obstacle_map_from_heights(
@@ -52,9 +66,4 @@ def obstacle_map_from_heights(
     hi = cv2.dilate(np.where(known, h, -1e4).astype(np.float32), kernel)
     lo = cv2.erode(np.where(known, h, 1e4).astype(np.float32), kernel)
     obstacle = known & (hi - lo > step_m) & (hi > -1e3) & (lo < 1e3)
-    free = (~obstacle).astype(np.uint8)
-    if obstacle.any():
-        clearance = cv2.distanceTransform(free, cv2.DIST_L2, 5).astype(np.float32) * resolution_m
-    else:
-        clearance = np.full(h.shape, 1e3, dtype=np.float32)
-    return ObstacleMap(obstacle, clearance, x_min_m, y_min_m, resolution_m, pose)
+    return ObstacleMap(obstacle, clearance_from(obstacle, resolution_m), x_min_m, y_min_m, resolution_m, pose)

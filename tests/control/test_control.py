@@ -23,8 +23,8 @@ def flat_heights(wall_x_m=None, y_span=(-9.0, 9.0), res=0.1):
     return h
 
 
-def omap(h, pose=Pose2D(0, 0, 0)):
-    return obstacle_map_from_heights(h, -1.0, -9.0, 0.1, pose)
+def omap(h, pose=None):
+    return obstacle_map_from_heights(h, -1.0, -9.0, 0.1, pose or Pose2D(0, 0, 0))
 
 
 def test_lookahead_point_along_polyline():
@@ -40,7 +40,9 @@ def test_obstacle_map_marks_edges_and_ignores_unknown():
     m = omap(h)
     assert m.obstacle[int((3.0 + 1.0) / 0.1), 90] and not m.obstacle[int((1.0 + 1.0) / 0.1), 90]
     assert not m.obstacle[100:110, 0:18].any()
-    assert m.clearance_at(np.array([[1.0, 0.0]]))[0] == pytest.approx(1.9, abs=0.11)  # wall face at 3.0 m, edge cells 1 cell wider
+    assert m.clearance_at(np.array([[1.0, 0.0]]))[0] == pytest.approx(
+        1.9, abs=0.11
+    )  # wall face at 3.0 m, edge cells 1 cell wider
 
 
 def test_dwa_drives_toward_target_on_open_ground():
@@ -115,3 +117,38 @@ def test_geometry_helpers():
     assert rho == pytest.approx(1.0) and theta == pytest.approx(math.pi / 2)
     e, n = enu_from_latlon(45.0001, 7.0001, 45.0, 7.0)
     assert n == pytest.approx(11.11, abs=0.05) and e == pytest.approx(7.87, abs=0.05)
+
+
+def test_obstacle_memory_keeps_unseen_cells_moves_them_and_forgets_them():
+    from runtime.tasks.observation import remember_obstacles
+
+    # A post 2 m ahead, seen at t = 0.
+    h = np.zeros((180, 180), np.float32)
+    h[30:33, 89:92] = 1.0  # x in [2.0, 2.3), y in [-0.1, 0.2)
+    first = remember_obstacles(omap(h), np.isfinite(h), None, 0.0, 3.0)
+    assert first.obstacle[30:33, 89:92].any()
+    # The robot moved 1 m forward; the post now lies in the blind ring (no returns near the robot).
+    blind = np.zeros((180, 180), np.float32)
+    blind[:40, :] = np.nan  # x < 3 m unseen
+    pose1 = Pose2D(1.0, 0.0, 0.0)
+    second = remember_obstacles(omap(blind, pose1), np.isfinite(blind), first, 1.0, 3.0)
+    assert second.obstacle[20:23, 89:92].any(), "carried 1 m closer in the new frame"
+    assert not second.obstacle[30:33, 89:92].any()
+    assert second.clearance_at(np.array([[1.15, 0.05]]))[0] < 0.2
+    # Seen again as free ground: cleared at once. Unseen for longer than memory_s: forgotten.
+    seen_free = np.zeros((180, 180), np.float32)
+    assert not remember_obstacles(
+        omap(seen_free, pose1), np.isfinite(seen_free), second, 1.5, 3.0
+    ).obstacle.any()
+    assert not remember_obstacles(omap(blind, pose1), np.isfinite(blind), second, 3.5, 3.0).obstacle.any()
+
+
+def test_dwa_leaves_a_corner_it_is_already_too_close_to():
+    robot, planner = RobotConfig(), PlannerConfig()
+    dwa = DWAPlanner(planner, robot)
+    h = np.zeros((180, 180), np.float32)
+    h[0:25, 97:100] = 1.5  # a wall 0.7 m to the left (y = 0.7..1.0 m), along x in [-1, 1.5)
+    m = omap(h)
+    assert m.clearance_at(np.array([[0.0, 0.0]]))[0] < 0.5 * robot.footprint_m + planner.clearance_m
+    cmd = dwa.plan(Pose2D(0, 0, 0), 0.3, 0.0, np.array([3.0, -1.0]), m)
+    assert not cmd.blocked and cmd.v_mps > 0.0, "it drives away from the wall instead of freezing"
