@@ -19,7 +19,6 @@ VARIANTS = ("campus", "basel", "nocol")
 ASSETS = Path(__file__).resolve().parent.parent / "assets" / "navae"
 
 VAL_COLS = (
-    ("epochs", "epochs_done", "{:d}"),
     ("best epoch", "best_epoch", "{:d}"),
     ("time to best [min]", "train_seconds", "{:.1f}"),
     ("val minADE [m]", "val_minade", "{:.2f}"),
@@ -50,7 +49,6 @@ def _fmt(fmt: str, v: Any) -> str:
 
 def _val_row(meta: dict[str, Any]) -> dict[str, Any]:
     rec = dict(meta.get("best_record", {}))
-    rec["epochs_done"] = meta.get("epochs_done")
     rec["best_epoch"] = meta.get("best_epoch")
     ts = meta.get("train_seconds")
     rec["train_seconds"] = None if ts is None else float(ts) / 60.0
