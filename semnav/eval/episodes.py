@@ -112,6 +112,12 @@ def episode_timeout_s(route: Route, cfg: RootConfig, factor: float = 4.0, floor_
     return max(floor_s, factor * route.reference_length_m / cfg.planner.cruise_speed_mps)
 
 
+#: The simulated camera renders its class image at half resolution (nearest-upsampled to the
+#: configured 640x480): the oracle's cost image then has 2x2-pixel blocks, well below the scale of
+#: the projected waypoints' footprint, at a quarter of the rendering cost.
+EVAL_CAMERA_SCALE = 0.5
+
+
 def run_job(
     base_cfg: RootConfig,
     system: System,
@@ -140,6 +146,7 @@ def run_job(
         timeout_s=timeout_s or episode_timeout_s(route, cfg),
         seed=seed,
         source=src,  # type: ignore[arg-type]
+        camera_scale=EVAL_CAMERA_SCALE,
     )
     wall = time.perf_counter() - t0
     cands = odom_to_world(src.calls, res.path, route.start)
