@@ -202,7 +202,7 @@ planner:
   kind: dwa
   lookahead_m: 1.5
   cruise_speed_mps: 1.2
-  clearance_m: 0.3
+  clearance_m: 0.4
   dwa:
     v_samples: 11
     w_samples: 21

@@ -17,7 +17,7 @@ from drivers.base import CommandSink, OutputSink
 from drivers.rejections import InputCounters
 from runtime.candidates import CandidateSource
 from runtime.clock import Clock
-from runtime.state import CandidateSet, CostImage, make_board
+from runtime.state import CandidateSet, CostImage, PoseHistory, make_board
 from runtime.task import Task
 from runtime.tasks.control import ControlTask
 from runtime.tasks.generator import GeneratorTask
@@ -27,6 +27,7 @@ from runtime.tasks.segmentation import SegmentationTask
 from runtime.tasks.status import StatusTask
 from semnav import messages as m
 from semnav.config.schema import RootConfig
+from semnav.geometry import Pose2D
 from semnav.perception.segmenter import Segmenter
 
 
@@ -96,8 +97,9 @@ class Runtime:
         self.board = make_board(cfg, clock)
         self.counters = InputCounters(now=clock.now, source="runtime")
         self.segmenter = segmenter
-        self.observation = ObservationTask(cfg, self.board, seed=seed)
-        self.segmentation = SegmentationTask(cfg, self.board, segmenter)
+        self.poses = PoseHistory(maxlen=max(10, int(2.0 * cfg.rates.inputs.odom.rate_hz)))  # 2 s
+        self.observation = ObservationTask(cfg, self.board, seed=seed, poses=self.poses)
+        self.segmentation = SegmentationTask(cfg, self.board, segmenter, poses=self.poses)
         self.generator = GeneratorTask(cfg, self.board, source, seed=seed)
         self.control = ControlTask(cfg, self.board, command_sink)
         tasks: list[Task] = [self.observation, self.segmentation, self.generator]
@@ -134,6 +136,8 @@ class Runtime:
             return
         self.counters.received(name)
         self.board[name].write(msg)
+        if name == "odom":
+            self.poses.append(msg.stamp_s, Pose2D(msg.x_m, msg.y_m, msg.yaw_rad))
 
     # ---- control -----------------------------------------------------------------------------
     def set_prompts(self, classes: Any) -> list[str]:

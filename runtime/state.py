@@ -7,6 +7,9 @@ its own inputs) and the plan from `safety.plan_timeout_s`.
 
 from __future__ import annotations
 
+import bisect
+import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +47,39 @@ def make_board(cfg: RootConfig, clock: Clock) -> SlotBoard:
     b.add("goal_state", None)
     b.add("status", None)
     return b
+
+
+class PoseHistory:
+    """Odometry poses by sensor stamp, to place a cloud or an image at the pose it was taken from.
+
+    Sensors arrive late (a LiDAR scan after its rotation, an image after encoding and transport);
+    the pose at arrival is not the pose at capture. `at(stamp)` interpolates between the two
+    odometry messages around `stamp` and clamps outside the kept window (the newest or oldest).
+    """
+
+    def __init__(self, maxlen: int = 200):
+        self._t: deque[float] = deque(maxlen=maxlen)
+        self._p: deque[tuple[float, float, float]] = deque(maxlen=maxlen)
+
+    def append(self, stamp_s: float, pose: Pose2D) -> None:
+        if self._t and stamp_s <= self._t[-1]:
+            return  # out of order or repeated: keep the history monotonic
+        self._t.append(stamp_s)
+        self._p.append((pose.x_m, pose.y_m, pose.yaw_rad))
+
+    def at(self, stamp_s: float) -> Pose2D | None:
+        if not self._t:
+            return None
+        t = self._t
+        if stamp_s >= t[-1]:
+            return Pose2D(*self._p[-1])
+        if stamp_s <= t[0]:
+            return Pose2D(*self._p[0])
+        k = bisect.bisect_right(t, stamp_s)  # t[k-1] <= stamp < t[k]
+        a, b = self._p[k - 1], self._p[k]
+        f = (stamp_s - t[k - 1]) / (t[k] - t[k - 1])
+        dyaw = math.atan2(math.sin(b[2] - a[2]), math.cos(b[2] - a[2]))
+        return Pose2D(a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * dyaw)
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from runtime.slots import SlotBoard
-from runtime.state import ElevationState, GoalState, Observation
+from runtime.state import ElevationState, GoalState, Observation, PoseHistory
 from runtime.task import Task
 from semnav.config.schema import RootConfig
 from semnav.control.obstacles import ObstacleMap, obstacle_map_from_heights, with_obstacles
@@ -63,8 +63,9 @@ class ObservationTask(Task):
     name = "observation"
     heavy = True
 
-    def __init__(self, cfg: RootConfig, board: SlotBoard, seed: int = 0):
+    def __init__(self, cfg: RootConfig, board: SlotBoard, seed: int = 0, poses: PoseHistory | None = None):
         super().__init__(rate_hz=cfg.rates.tasks.observation_hz, latency_s=cfg.latency.observation_s)
+        self.poses = poses  # odometry by stamp: a cloud is placed at the pose it was captured from
         self.cfg = cfg
         self.board = board
         self.T_base_lidar = np.asarray(cfg.lidar.T_base_lidar, dtype=np.float64)
@@ -86,7 +87,8 @@ class ObservationTask(Task):
         pose = odom_pose(odom.value)
         if lidar is not None and lidar.seq != self._lidar_seq:
             self._lidar_seq = lidar.seq
-            self._add_cloud(lidar.value, pose)
+            at = self.poses.at(lidar.value.stamp_s) if self.poses is not None else None
+            self._add_cloud(lidar.value, at or pose)
         if now >= self._next_history_t:
             self.history.append((now, pose, odom.value.v_mps))
             self._next_history_t = now + self.cfg.model.history_dt_s - 1e-6

@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from runtime.slots import SlotBoard
-from runtime.state import CostImage
+from runtime.state import CostImage, PoseHistory
 from runtime.task import Task
 from semnav.config.schema import RootConfig
 from semnav.geometry import Pose2D
@@ -21,8 +21,11 @@ class SegmentationTask(Task):
     name = "segmentation"
     heavy = True
 
-    def __init__(self, cfg: RootConfig, board: SlotBoard, segmenter: Segmenter):
+    def __init__(
+        self, cfg: RootConfig, board: SlotBoard, segmenter: Segmenter, poses: PoseHistory | None = None
+    ):
         super().__init__(rate_hz=cfg.rates.tasks.segmentation_hz, latency_s=cfg.latency.segmentation_s)
+        self.poses = poses  # odometry by stamp: the image is projected from the pose it was taken at
         self.board = board
         self.segmenter = segmenter
         self._image_seq = 0
@@ -38,7 +41,8 @@ class SegmentationTask(Task):
         self._image_seq = cam.seq
         gt = self.board["gt_classes"].value
         gt_arr = gt.classes if gt is not None else None
-        return cam.value.rgb, gt_arr, Pose2D(odom.x_m, odom.y_m, odom.yaw_rad), cam.seq
+        at = self.poses.at(cam.value.stamp_s) if self.poses is not None else None
+        return cam.value.rgb, gt_arr, at or Pose2D(odom.x_m, odom.y_m, odom.yaw_rad), cam.seq
 
     def compute(self, inputs: Any, now: float) -> Any:
         if inputs is None:

@@ -46,6 +46,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="default: segmentation.backend",
     )
+    p.add_argument(
+        "--generator",
+        choices=("arcs", "navae"),
+        default="arcs",
+        help="candidate source (default arcs: the shipped NaVAE checkpoint does not drive yet, "
+        "see docs/MODEL_CARD.md; navae uses generator.checkpoint)",
+    )
     p.add_argument("--record", metavar="FILE.mcap", default=None, help="record the run (runtime side)")
     p.add_argument(
         "--timeout", type=float, default=300.0, metavar="S", help="give up after S seconds of driving"
@@ -173,6 +180,8 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.segmenter is not None:
         args.sets = [*(getattr(args, "sets", None) or []), f"segmentation.backend={args.segmenter}"]
+    # The generator comes first so that an explicit --set generator.kind=... still wins.
+    args.sets = [f"generator.kind={args.generator}", *(getattr(args, "sets", None) or [])]
     cfg = config_from_args(args)
     configure_logging(LoggingConfig(level="info" if args.verbose else "warning", format=cfg.logging.format))
     print(
@@ -181,6 +190,12 @@ def _run(args: argparse.Namespace) -> int:
         + f", segmenter {cfg.segmentation.backend}, planner {cfg.planner.kind}, scene {args.scene!r}",
         flush=True,
     )
+    if cfg.generator.kind == "arcs":
+        print(
+            "  candidates: the fixed arc fan, not NaVAE: the shipped checkpoint is under-trained and "
+            "its candidates fail the 0.5 m/s^2 filter (docs/MODEL_CARD.md); --generator navae runs it",
+            flush=True,
+        )
     rt_args = argparse.Namespace(
         listen=None, connect=None, record=args.record, seed=0, config=getattr(args, "config", None)
     )

@@ -375,7 +375,7 @@ class PlannerConfig(Section):
     kind: Literal["dwa", "pure_pursuit"] = "dwa"
     lookahead_m: float = Field(1.5, gt=0)
     cruise_speed_mps: float = Field(1.2, gt=0)
-    clearance_m: float = Field(0.3, ge=0)
+    clearance_m: float = Field(0.4, ge=0)
     dwa: DwaConfig = DwaConfig()
 
 

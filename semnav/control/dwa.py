@@ -88,7 +88,7 @@ class DWAPlanner:
             # Already inside the soft margin (e.g. at a corner): admit what keeps the clearance it
             # has, still clear of the footprint's half-diagonal, so the robot can leave the corner.
             here = float(obstacles.clearance_at(obstacles.pose.to_base(pose.to_odom(np.zeros((1, 2)))))[0])
-            hard = 0.5 * math.sqrt(2.0) * self.robot.footprint_m
+            hard = 0.5 * math.sqrt(2.0) * self.robot.footprint_m + 0.1  # + one cell of map error
             admissible = (clr >= min(here, margin) - 0.02) & (clr > hard)
         # Slower samples are safe longer: also admit stopping in place when nothing else is.
         clear_term = 1.0 / np.maximum(clr - margin, 0.05)

@@ -147,7 +147,7 @@ def test_dwa_leaves_a_corner_it_is_already_too_close_to():
     robot, planner = RobotConfig(), PlannerConfig()
     dwa = DWAPlanner(planner, robot)
     h = np.zeros((180, 180), np.float32)
-    h[0:25, 97:100] = 1.5  # a wall 0.7 m to the left (y = 0.7..1.0 m), along x in [-1, 1.5)
+    h[0:25, 98:101] = 1.5  # a wall 0.8 m to the left (y = 0.8..1.1 m), along x in [-1, 1.5)
     m = omap(h)
     assert m.clearance_at(np.array([[0.0, 0.0]]))[0] < 0.5 * robot.footprint_m + planner.clearance_m
     cmd = dwa.plan(Pose2D(0, 0, 0), 0.3, 0.0, np.array([3.0, -1.0]), m)

@@ -98,3 +98,23 @@ def test_board_ages_and_validity(fake_clock):
     fake_clock.tick(0.5)
     assert b.all_fresh(["lidar"]) and not b.all_fresh(["odom", "lidar"])
     assert b.ages() == {"odom": 0.5, "lidar": 0.5}
+
+
+def test_pose_history_interpolates_at_a_sensor_stamp_and_clamps_outside() -> None:
+    import math
+
+    from runtime.state import PoseHistory
+    from semnav.geometry import Pose2D
+
+    h = PoseHistory(maxlen=4)
+    assert h.at(1.0) is None
+    h.append(1.0, Pose2D(0.0, 0.0, math.pi - 0.1))
+    h.append(2.0, Pose2D(1.0, 2.0, -math.pi + 0.1))  # across the +-pi wrap
+    h.append(1.5, Pose2D(9.0, 9.0, 0.0))  # out of order: ignored
+    p = h.at(1.5)
+    assert p is not None and abs(p.x_m - 0.5) < 1e-9 and abs(p.y_m - 1.0) < 1e-9
+    assert abs(abs(p.yaw_rad) - math.pi) < 1e-9, "the short way round the wrap"
+    assert h.at(0.0) == Pose2D(0.0, 0.0, math.pi - 0.1) and h.at(5.0) == Pose2D(1.0, 2.0, -math.pi + 0.1)
+    for k in range(3, 8):
+        h.append(float(k), Pose2D(float(k), 0.0, 0.0))
+    assert h.at(0.0) == Pose2D(4.0, 0.0, 0.0), "bounded: only the last maxlen poses are kept"
