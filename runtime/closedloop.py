@@ -210,33 +210,15 @@ def run_episode(
     world: World,
     start: tuple[float, float, float],
     goal_xy: tuple[float, float],
-    timeout_s: float = 300.0,
-    seed: int = 0,
-    segmenter: Segmenter | None = None,
-    source: CandidateSource | None = None,
-    faults: dict[str, Any] | None = None,
-    sensor_hz: dict[str, float] | None = None,
-    keep_candidates: bool = False,
-    camera_scale: float = 1.0,
+    **options: Any,
 ) -> EpisodeResult:
     """One closed-loop episode to its end (goal reached, collision or timeout).
 
-    `camera_scale` < 1 renders the simulated camera at that fraction of its resolution and
-    upsamples it (nearest): cheaper, and the runtime still sees the configured camera.
+    `options` are `ClosedLoop`'s: timeout_s, seed, segmenter, source, faults, sensor_hz,
+    keep_candidates, record_commands, camera_scale (< 1 renders the simulated camera at that
+    fraction of its resolution and upsamples it: cheaper, and the runtime still sees the
+    configured camera).
     """
-    loop = ClosedLoop(
-        cfg,
-        world,
-        start,
-        goal_xy,
-        timeout_s,
-        seed,
-        segmenter,
-        source,
-        faults,
-        sensor_hz,
-        keep_candidates,
-        camera_scale=camera_scale,
-    )
+    loop = ClosedLoop(cfg, world, start, goal_xy, **options)
     loop.run_to_end()
     return loop.result()

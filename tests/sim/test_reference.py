@@ -5,14 +5,10 @@ Regenerate with ``tests/sim/make_reference.py`` only when a change of the pictur
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-from make_reference import OUT, render_all
+from tests.sim.make_reference import OUT, render_all
 
 
 @pytest.fixture(scope="module")
