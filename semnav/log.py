@@ -17,9 +17,23 @@ from semnav.config.schema import LoggingConfig
 _LEVELS = {"debug": logging.DEBUG, "info": logging.INFO, "warning": logging.WARNING, "error": logging.ERROR}
 
 
+class _CurrentStderr:
+    """Writes to whatever `sys.stderr` is when a line is logged (not when logging was configured),
+    so a replaced stream (a test's capture, a daemon's redirect) that is later closed is never hit."""
+
+    def write(self, text: str) -> int:
+        return sys.stderr.write(text)
+
+    def flush(self) -> None:
+        sys.stderr.flush()
+
+    def isatty(self) -> bool:
+        return bool(getattr(sys.stderr, "isatty", lambda: False)())
+
+
 def configure_logging(cfg: LoggingConfig | None = None, stream: Any = None) -> None:
     cfg = cfg or LoggingConfig()
-    stream = stream or sys.stderr
+    stream = stream or _CurrentStderr()
     json_out = cfg.format == "json" or (cfg.format == "auto" and not getattr(stream, "isatty", lambda: False)())
     processors: list[Any] = [
         structlog.contextvars.merge_contextvars,
