@@ -85,15 +85,16 @@ class ObservationTask(Task):
         if odom is None:
             return None
         pose = odom_pose(odom.value)
+        new_cloud = None
         if lidar is not None and lidar.seq != self._lidar_seq:
             self._lidar_seq = lidar.seq
             at = self.poses.at(lidar.value.stamp_s) if self.poses is not None else None
-            self._add_cloud(lidar.value, at or pose)
+            new_cloud = (lidar.value, at or pose)  # transformed and voxelised off the loop
         if now >= self._next_history_t:
             self.history.append((now, pose, odom.value.v_mps))
             self._next_history_t = now + self.cfg.model.history_dt_s - 1e-6
         prev = self.board["elevation"].value
-        return pose, list(self.clouds), list(self.history), self._goal_odom(pose), self.raw, prev
+        return pose, new_cloud, list(self.history), self._goal_odom(pose), prev
 
     def _add_cloud(self, cloud: PointCloud, pose: Pose2D) -> None:
         pts = cloud.points
@@ -129,7 +130,11 @@ class ObservationTask(Task):
     def compute(self, inputs: Any, now: float) -> Any:
         if inputs is None:
             return None
-        pose, clouds, history, goal, raw, prev = inputs
+        pose, new_cloud, history, goal, prev = inputs
+        if new_cloud is not None:
+            # In the worker: only this task's compute touches its cloud buffers (one worker per task).
+            self._add_cloud(*new_cloud)
+        clouds, raw = list(self.clouds), self.raw
         n_l, n_p = self.cfg.model.n_clouds, self.cfg.model.n_points
         out = np.zeros((n_l, n_p, 4), np.float32)
         for k, (vox, cpose) in enumerate(clouds):
