@@ -210,3 +210,25 @@ def test_realtime_shutdown_order_and_hooks_on_sigterm():
     assert time.perf_counter() - t0 < 2.5
     assert [n for t, n in journal if t == "stop"] == ["planner", "seg", "gen"]
     assert hooks == ["zero-velocity", "finish-recording"]
+
+
+def test_wall_clock_jump_changes_no_deadline_or_freshness(monkeypatch) -> None:
+    """RELIABILITY #9: deadlines and slot ages use the monotonic clock; a jump of the wall clock
+    (NTP step, operator setting the date) leaves the real-time loop's pacing and staleness alone."""
+    import time as _time
+
+    from runtime.clock import WallClock
+    from runtime.slots import SlotBoard
+
+    clock = WallClock()
+    board = SlotBoard(clock)
+    board.add("odom", 0.2)
+    board["odom"].write("pose")
+    real_time = _time.time
+    monkeypatch.setattr(_time, "time", lambda: real_time() + 3600.0)  # the wall clock jumps 1 h
+    assert board["odom"].fresh(clock.now()), "a wall-clock jump must not make an input stale"
+    journal: list[float] = []
+    planner = Counter("planner", 50.0, journal)
+    sched = RealtimeScheduler([planner], clock=clock, handle_signals=False)
+    asyncio.run(sched.run(duration_s=0.5))
+    assert 20 <= planner.count <= 27, "the 50 Hz pacing kept its rate through the jump"
