@@ -87,11 +87,9 @@ def test_clipseg_without_weights_is_one_clear_error(tmp_path: Path):
 
 
 @pytest.mark.slow
-def test_default_dry_run_with_the_shipped_checkpoint(tmp_path: Path):
+def test_default_dry_run(tmp_path: Path):
+    """`semnav dry-run` with no arguments (the main job): the default scene, the arc fan."""
     cfg = load_config(None, [])
-    ckpt = REPO / cfg.generator.checkpoint
-    if not ckpt.exists():
-        pytest.skip(f"the NaVAE checkpoint {ckpt} is not shipped in this checkout")
     p = _dry_run("--json", str(tmp_path / "summary.json"))
     out, err = p.communicate(timeout=600)
     assert p.returncode == 0, out + err[-3000:]
