@@ -128,6 +128,7 @@ class ClosedLoop:
             # The oracle reads only the class image: no RGB shading (evaluation speed).
             camera_rgb=not isinstance(seg, OracleSegmenter),
             camera_scale=camera_scale,
+            gps_hz=cfg.rates.inputs.gps.rate_hz if cfg.sim.odometry.gps else None,
         )
         self.sched = SimScheduler(
             [self.sim_task, *self.rt.tasks], clock=self.clock, latency_mode=cfg.latency.mode

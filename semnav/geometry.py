@@ -89,3 +89,12 @@ def enu_from_latlon(lat_deg: float, lon_deg: float, lat0_deg: float, lon0_deg: f
     rn = EARTH_RADIUS_M / math.sqrt(1 - e2 * math.sin(lat0) ** 2)  # prime vertical radius
     rm = rn * (1 - e2) / (1 - e2 * math.sin(lat0) ** 2)  # meridional radius
     return d_lon * rn * math.cos(lat0), d_lat * rm
+
+
+def latlon_from_enu(east_m: float, north_m: float, lat0_deg: float, lon0_deg: float) -> tuple[float, float]:
+    """The inverse of `enu_from_latlon` (same local tangent plane): (lat, lon) [deg]."""
+    lat0 = math.radians(lat0_deg)
+    e2 = 6.69437999014e-3
+    rn = EARTH_RADIUS_M / math.sqrt(1 - e2 * math.sin(lat0) ** 2)
+    rm = rn * (1 - e2) / (1 - e2 * math.sin(lat0) ** 2)
+    return lat0_deg + math.degrees(north_m / rm), lon0_deg + math.degrees(east_m / (rn * math.cos(lat0)))

@@ -14,8 +14,12 @@ from typing import Any
 import numpy as np
 
 from runtime.task import Task
-from semnav.messages import CameraImage, ClassImage, GoalPose, Odometry, PointCloud
+from semnav.geometry import latlon_from_enu
+from semnav.messages import CameraImage, ClassImage, GoalPose, GpsFix, GpsGoal, Odometry, PointCloud
 from semnav.sim.episode import SimEpisode
+
+#: Latitude/longitude of the simulated world's origin (its south-west corner) for GPS fixes.
+SIM_ORIGIN_LATLON = (45.0628, 7.6601)
 
 
 class SimWorldTask(Task):
@@ -36,6 +40,7 @@ class SimWorldTask(Task):
         record_commands: bool = False,
         camera_rgb: bool = True,
         camera_scale: float = 1.0,
+        gps_hz: float | None = None,
     ):
         super().__init__(rate_hz=physics_hz)
         self.ep = episode
@@ -60,6 +65,12 @@ class SimWorldTask(Task):
         self.camera_rgb = camera_rgb
         self.camera_scale = camera_scale
         self._black: np.ndarray | None = None
+        # gps_hz: a GPS-like fix of the true position (world x = east, y = north, around SIM_ORIGIN)
+        # and the goal sent as latitude/longitude, as on a robot with GPS-RTK (the paper's).
+        self.gps = gps_hz is not None and gps_hz > 0
+        if self.gps:
+            self.periods["gps"] = 1.0 / float(gps_hz)  # type: ignore[arg-type]
+            self._next["gps"] = 0.0
 
     def _fault(self, name: str, now: float) -> str | None:
         f = self.faults.get(name)
@@ -74,7 +85,10 @@ class SimWorldTask(Task):
                 self.applied.append((now, v, w))
         self._last_t = now
         if not self.goal_sent:
-            self.deliver("goal", GoalPose(*self.ep.goal_odom))
+            if self.gps:
+                self.deliver("gps_goal", GpsGoal(*latlon_from_enu(*self.ep.goal_xy, *SIM_ORIGIN_LATLON)))
+            else:
+                self.deliver("goal", GoalPose(*self.ep.goal_odom))
             self.goal_sent = True
         o = self.ep.odometry()
         due = {k: now >= self._next[k] - 1e-9 for k in self.periods}
@@ -90,6 +104,8 @@ class SimWorldTask(Task):
                 if f == "nan":
                     pts = np.full_like(pts, nan)
             self.deliver("lidar", PointCloud(pts, now, "base"))
+        if self.gps and due["gps"] and (xy := self.ep.sim.gps()) is not None:
+            self.deliver("gps", GpsFix(*latlon_from_enu(*xy, *SIM_ORIGIN_LATLON), 0.0, now))
         if due["camera"] and (f := self._fault("camera", now)) != "drop":
             frame = self.ep.camera_frame(rgb=self.camera_rgb, scale=self.camera_scale)
             rgb = frame.rgb

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from runtime.state import Observation
+from semnav.config.loader import with_overrides
 from semnav.config.schema import RootConfig
 from semnav.eval.metrics import episode_metrics
 from semnav.eval.routes import Route, load_world
@@ -116,6 +117,7 @@ def episode_timeout_s(route: Route, cfg: RootConfig, factor: float = 4.0, floor_
 #: configured 640x480): the oracle's cost image then has 2x2-pixel blocks, well below the scale of
 #: the projected waypoints' footprint, at a quarter of the rendering cost.
 EVAL_CAMERA_SCALE = 0.5
+EVAL_SETS = ("sim.odometry.gps=true",)
 
 
 def run_job(
@@ -132,7 +134,9 @@ def run_job(
     from runtime.candidates import make_source
     from runtime.closedloop import run_episode
 
-    cfg = system.config(base_cfg)
+    # Routes of 120-240 m need an absolute fix, as the paper's robot had GPS-RTK: the goal goes in
+    # as latitude/longitude and is re-anchored at every fix, so odometry drift does not move it.
+    cfg = with_overrides(system.config(base_cfg), EVAL_SETS)
     world = load_world(cfg, route)
     table = ClassTable(cfg.sim)
     inner = build_source(system, cfg, world, route.start, route.goal_xy) or make_source(cfg)

@@ -65,3 +65,13 @@ def test_turns_in_place_when_boxed_in_then_escapes_through_an_opening() -> None:
     r = loop.result()
     assert r.reached, r.summary()
     assert r.collisions == 0
+
+
+def test_gps_goal_keeps_the_true_position_on_target_despite_odometry_drift() -> None:
+    """With a GPS fix and a latitude/longitude goal, odometry drift does not move the arrival point."""
+    world, start, goal = obstacle_world()
+    drift = ("sim.odometry.yaw_drift_radps=0.01",)
+    with_gps = run_episode(fast_config(*drift, "sim.odometry.gps=true"), world, start, goal, timeout_s=120.0)
+    assert with_gps.reached, with_gps.summary()
+    assert with_gps.distance_to_goal_m < fast_config().goal.tolerance_m + 0.6  # the true position
+    assert with_gps.status["counts"]["inputs"]["received"].get("gps", 0) > 100
