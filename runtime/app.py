@@ -24,11 +24,13 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import time
 from collections.abc import Awaitable, Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from drivers import ros_codec as rc
 from drivers.zenoh_command import ZenohCommandSink
 from drivers.zenoh_control import ZenohControl
 from drivers.zenoh_outputs import ZenohOutputSink
@@ -40,6 +42,7 @@ from runtime.candidates import CandidateSource, make_source
 from runtime.clock import WallClock
 from runtime.realtime import RealtimeScheduler
 from runtime.sdnotify import Notifier
+from runtime.task import Task
 from semnav.config.schema import RootConfig
 from semnav.log import get_logger
 from semnav.messages import GoalPose, GpsGoal
@@ -52,6 +55,33 @@ Monitor = Callable[["RuntimeApp"], Awaitable[str | None]]
 
 STOP_TIMEOUT_S = 2.0
 ROTATE_NEVER_S = 1e9  # `--record FILE.mcap` writes one file
+
+
+class StatusRecorderTask(Task):
+    """Writes each new status snapshot into the recording (std_msgs/String JSON on the status
+    topic, as the simulated recorder does), so a recorded run carries its status (issue 9)."""
+
+    name = "status_recorder"
+
+    def __init__(self, cfg: RootConfig, board: Any, recorder: Any):
+        super().__init__(rate_hz=cfg.rates.tasks.status_hz)
+        from semnav.replay.topics import topic_of
+
+        self.board, self.recorder = board, recorder
+        self.topic = topic_of(cfg, cfg.zenoh.keys.status)
+        self._seq = 0
+
+    def step(self, now: float) -> None:
+        s = self.board["status"].latest()
+        if s is None or s.seq == self._seq:
+            return
+        self._seq = s.seq
+        msg = rc.ros_type(STATUS_TYPE)(data=json.dumps(s.value, sort_keys=True, default=str))
+        data = bytes(rc.typestore().serialize_cdr(msg, STATUS_TYPE))
+        self.recorder.write(self.topic, STATUS_TYPE, data, time.time_ns())
+
+
+STATUS_TYPE = "std_msgs/msg/String"
 
 
 class RuntimeApp:
@@ -128,8 +158,11 @@ class RuntimeApp:
         self.runtime = rt
         if self.record_path is not None or cfg.recording.enabled:
             self._start_recording(clock)
+        tasks = list(rt.tasks)
+        if self.recorder is not None:
+            tasks.append(StatusRecorderTask(cfg, rt.board, self.recorder))
         sched = RealtimeScheduler(
-            rt.tasks, clock, stop_timeout_s=STOP_TIMEOUT_S, handle_signals=self.handle_signals
+            tasks, clock, stop_timeout_s=STOP_TIMEOUT_S, handle_signals=self.handle_signals
         )
         self.scheduler = sched
         rt.scheduler_status = sched.status

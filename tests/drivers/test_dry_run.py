@@ -75,7 +75,9 @@ def test_short_dry_run_reaches_the_goal_with_zenoh_cli_on_the_live_runtime(tmp_p
     assert "summary: REACHED" in text and re.search(r"^t +\d+\.\d s +distance", text, re.M)
     _check_summary(out_json, load_config(None, []).goal.tolerance_m)
     info = recording_info(rec)
-    assert info.finished and {"/cmd_vel", "/ouster/points", "/odometry/filtered"} <= set(info.topics)
+    assert info.finished and {"/cmd_vel", "/ouster/points", "/odometry/filtered", "/semnav/status"} <= set(
+        info.topics
+    )
 
 
 def test_clipseg_without_weights_is_one_clear_error(tmp_path: Path):
