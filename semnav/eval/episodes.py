@@ -24,6 +24,7 @@ from semnav.eval.routes import Route, load_world
 from semnav.eval.systems import System, build_source
 from semnav.geometry import Pose2D, wrap_angle
 from semnav.sim.classes import ClassTable
+from semnav.sim.simulator import odom_origin_for
 
 F64 = NDArray[np.float64]
 
@@ -139,7 +140,7 @@ def run_job(
     cfg = with_overrides(system.config(base_cfg), EVAL_SETS)
     world = load_world(cfg, route)
     table = ClassTable(cfg.sim)
-    inner = build_source(system, cfg, world, route.start, route.goal_xy) or make_source(cfg)
+    inner = build_source(system, cfg, world, odom_origin_for(route.start), route.goal_xy) or make_source(cfg)
     src = RecordingSource(inner)
     t0 = time.perf_counter()
     res = run_episode(
@@ -153,7 +154,7 @@ def run_job(
         camera_scale=EVAL_CAMERA_SCALE,
     )
     wall = time.perf_counter() - t0
-    cands = odom_to_world(src.calls, res.path, route.start)
+    cands = odom_to_world(src.calls, res.path, odom_origin_for(route.start))
     wps = np.concatenate([c.reshape(-1, 2) for c in cands]) if cands else np.zeros((0, 2))
     m = episode_metrics(
         res.path,

@@ -5,7 +5,7 @@ tests and `semnav eval`), the Zenoh mock publisher and the dry run. The physics,
 odometry are `semnav.sim.simulator.Simulator`'s; the episode adds the goal, the executed path,
 its length, the collisions and the distance to the goal.
 
-Frames: like a robot's ``odom``, the odometry frame starts at the start pose and drifts from the
+Frames: like a robot's ``odom``, the odometry frame starts at the start position (ENU-aligned) and drifts from the
 world frame with the odometry noise. `goal_odom` is the goal expressed in the odometry frame as it
 was at t = 0 (what an operator would send); `goal_xy` stays in the world frame for the metrics.
 """

@@ -9,8 +9,8 @@
     gt = sim.ground_truth_pose()         # (x, y, yaw) in the world
     sim.collided, sim.collisions         # touching a strict cell or a person ends the episode
 
-The odometry frame starts at the reset pose (like a robot's ``odom``), so odometry and ground truth
-agree at t = 0 and drift apart afterwards.
+The odometry frame starts at the reset position with the world's axes (ENU-aligned, see
+`odom_origin_for`), so odometry and ground truth agree at t = 0 and drift apart afterwards.
 """
 
 from __future__ import annotations
@@ -28,6 +28,13 @@ from semnav.sim.lidar import LidarScan, LidarSim
 from semnav.sim.robot import DiffDrive, Footprint, Odometry, RobotState
 from semnav.sim.world import World
 from semnav.sim.worldgen import generate_world
+
+
+def odom_origin_for(start: tuple[float, float, float]) -> tuple[float, float, float]:
+    """World pose of the odometry frame for an episode starting at `start`: at the start position,
+    with the world's axes (x east, y north), as an ENU-aligned `odom` (robot_localization with an
+    absolute heading). A GPS goal's east/north offset can then be added to odometry positions."""
+    return float(start[0]), float(start[1]), 0.0
 
 
 @dataclass(frozen=True)
@@ -68,8 +75,11 @@ class Simulator:
         if pose is None:
             pose = self._random_start()
         self.state = RobotState(float(pose[0]), float(pose[1]), float(pose[2]), 0.0, 0.0)
-        self._odom = Odometry(self.cfg.sim.odometry, RobotState(), self.rng)
-        self._odom_origin = pose
+        origin = odom_origin_for(pose)
+        self._odom = Odometry(
+            self.cfg.sim.odometry, RobotState(0.0, 0.0, float(pose[2]) - origin[2]), self.rng
+        )
+        self._odom_origin = origin
         self.collided = False
         self.collisions = 0
         self.done = False

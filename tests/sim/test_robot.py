@@ -46,12 +46,11 @@ def test_odometry_drifts_from_ground_truth(cfg: RootConfig) -> None:
     sim = Simulator(cfg, flat_world(200.0, surface=int(SimClass.GRASS)))
     sim.reset(4, pose=(100.0, 100.0, 0.3))
     o = sim.odometry()
-    assert (o.x_m, o.y_m, o.yaw_rad) == (0.0, 0.0, 0.0)
+    # The odometry frame: at the start position, with the world's (ENU) axes.
+    assert (o.x_m, o.y_m, o.yaw_rad) == (0.0, 0.0, 0.3)
     for _ in range(600):
         sim.step((1.5, 0.1), 0.05)
-    gt = np.array(sim.ground_truth_pose()[:2]) - [100.0, 100.0]
-    c, s = math.cos(-0.3), math.sin(-0.3)
-    gt_odom = np.array([c * gt[0] - s * gt[1], s * gt[0] + c * gt[1]])
+    gt_odom = np.array(sim.ground_truth_pose()[:2]) - [100.0, 100.0]
     o = sim.odometry()
     err = float(np.hypot(o.x_m - gt_odom[0], o.y_m - gt_odom[1]))
     assert 0.0 < err < 0.1 * 45.0  # drifts, but by a few percent of the distance
