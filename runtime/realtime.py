@@ -95,7 +95,8 @@ class RealtimeScheduler:
         loop = asyncio.get_running_loop()
         # Worker threads (inference, selection) run Python between their kernels; with CPython's
         # default 5 ms GIL switch interval the loop could wait that long to run a 50 Hz step.
-        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL_S))
+        switch_before = sys.getswitchinterval()
+        sys.setswitchinterval(min(switch_before, GIL_SWITCH_INTERVAL_S))
         n_heavy = sum(t.heavy for t in self.tasks)
         self._executor = ThreadPoolExecutor(max_workers=max(1, n_heavy), thread_name_prefix="semnav-heavy")
         installed: list[int] = []
@@ -119,6 +120,7 @@ class RealtimeScheduler:
             await self._shutdown(running)
             for sig in installed:
                 loop.remove_signal_handler(sig)
+            sys.setswitchinterval(switch_before)  # a process-wide setting: give it back
         return self.stop_reason or "stopped"
 
     async def _shutdown(self, running: list[asyncio.Task[None]]) -> None:

@@ -34,7 +34,9 @@ class _CurrentStderr:
 def configure_logging(cfg: LoggingConfig | None = None, stream: Any = None) -> None:
     cfg = cfg or LoggingConfig()
     stream = stream or _CurrentStderr()
-    json_out = cfg.format == "json" or (cfg.format == "auto" and not getattr(stream, "isatty", lambda: False)())
+    json_out = cfg.format == "json" or (
+        cfg.format == "auto" and not getattr(stream, "isatty", lambda: False)()
+    )
     processors: list[Any] = [
         structlog.contextvars.merge_contextvars,
         structlog.processors.add_log_level,

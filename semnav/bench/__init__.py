@@ -106,7 +106,9 @@ def run_case(case: BenchCase, ctx: BenchContext) -> BenchResult:
     for _ in range(rounds):
         fast_s.append(median_ms(fast, max(1, reps // rounds), warmup=1))
         base_s.append(median_ms(baseline, max(1, base_reps // rounds), warmup=1 if not ctx.quick else 0))
-    return BenchResult(case.name, statistics.median(fast_s), statistics.median(base_s), case.baseline, case.notes)
+    return BenchResult(
+        case.name, statistics.median(fast_s), statistics.median(base_s), case.baseline, case.notes
+    )
 
 
 def format_table(results: list[BenchResult]) -> str:

@@ -27,10 +27,6 @@ from semnav.bench import BenchCase, BenchContext
 BASELINE = "heavy steps (CLIPSeg, NaVAE) on the event loop thread"
 
 
-class _OnLoopScheduler:
-    """Marker: build the RealtimeScheduler so that heavy tasks compute on the loop (baseline)."""
-
-
 def _segmenter(ctx: BenchContext) -> tuple[Any, str]:
     from semnav.bench.cases_clipseg import _load
     from semnav.perception.clipseg import ClipSegEngine, ClipSegSegmenter

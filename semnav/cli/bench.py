@@ -52,14 +52,19 @@ def _run(args: argparse.Namespace) -> int:
         known = {c.name for c in cases}
         unknown = [w for w in wanted if w not in known]
         if unknown:
-            print(f"bench: unknown module(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}", file=sys.stderr)
+            print(
+                f"bench: unknown module(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}",
+                file=sys.stderr,
+            )
             return 2
         cases = [c for c in cases if c.name in wanted]
     threads = args.threads or os.cpu_count() or 1
     torch.set_num_threads(threads)
     device = _device(args.device)
     ctx = BenchContext(cfg=cfg, device=device, threads=threads, repeats=args.repeats, quick=args.quick)
-    dev_name = torch.cuda.get_device_name(0) if device == "cuda" else (platform.processor() or platform.machine())
+    dev_name = (
+        torch.cuda.get_device_name(0) if device == "cuda" else (platform.processor() or platform.machine())
+    )
     print(f"device: {device} ({dev_name}), torch threads: {threads}")
     results = []
     for case in cases:

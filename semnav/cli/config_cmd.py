@@ -14,7 +14,9 @@ from semnav.config import ConfigError, load_config
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("config", help="check or show the configuration")
     csub = p.add_subparsers(dest="config_command", metavar="ACTION", required=True)
-    check = csub.add_parser("check", help="validate a config file: exit 0 if valid, 2 with one line per error")
+    check = csub.add_parser(
+        "check", help="validate a config file: exit 0 if valid, 2 with one line per error"
+    )
     check.add_argument("path", nargs="?", default=None, help="config file (default: config.yaml)")
     add_config_args(check)
     check.set_defaults(func=_check)

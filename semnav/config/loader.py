@@ -52,7 +52,9 @@ def _set_path(tree: dict[str, Any], dotted: str, value: Any) -> None:
             try:
                 idx = int(key)
             except ValueError:
-                raise ConfigError([f"{'.'.join(parts[: i + 1])}: list index expected (got {key!r})"]) from None
+                raise ConfigError(
+                    [f"{'.'.join(parts[: i + 1])}: list index expected (got {key!r})"]
+                ) from None
             if not -len(node) <= idx < len(node):
                 raise ConfigError([f"{'.'.join(parts[: i + 1])}: index out of range"])
             if last:

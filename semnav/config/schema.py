@@ -89,12 +89,14 @@ class LidarConfig(Section):
     dropout: float = Field(0.02, ge=0, le=1)  # fraction of returns dropped at random
     range_noise_m: float = Field(0.01, ge=0)
     # base <- lidar transform (4x4, row-major): the LiDAR's pose in the robot base frame.
-    T_base_lidar: Matrix4 = [
-        [1.0, 0.0, 0.0, 0.1],
-        [0.0, 1.0, 0.0, 0.0],
-        [0.0, 0.0, 1.0, 0.85],
-        [0.0, 0.0, 0.0, 1.0],
-    ]
+    T_base_lidar: Matrix4 = Field(
+        default_factory=lambda: [
+            [1.0, 0.0, 0.0, 0.1],
+            [0.0, 1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.85],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
 
 
 class CameraConfig(Section):
@@ -110,12 +112,14 @@ class CameraConfig(Section):
 
     # T_rc: robot (base) -> camera optical frame, y_cam = T_rc y_robot (Eq. projection).
     # Default: camera 0.35 m ahead of the base origin, 0.9 m up, pitched 8 deg down.
-    T_rc: Matrix4 = [
-        [0.0, -1.0, 0.0, 0.0],
-        [-0.139173, 0.0, -0.990268, 0.939952],
-        [0.990268, 0.0, -0.139173, -0.221338],
-        [0.0, 0.0, 0.0, 1.0],
-    ]
+    T_rc: Matrix4 = Field(
+        default_factory=lambda: [
+            [0.0, -1.0, 0.0, 0.0],
+            [-0.139173, 0.0, -0.990268, 0.939952],
+            [0.990268, 0.0, -0.139173, -0.221338],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
 
     @field_validator("distortion")
     @classmethod
@@ -473,7 +477,9 @@ class SimClassConfig(Section):
     height_m: float = 0.0  # height profile: obstacle height above ground; < 0 = depth of a hole
     color_rgb: RGB = (128, 128, 128)
     color_jitter: float = Field(0.08, ge=0, le=1)  # relative colour variation of the texture
-    texture: Literal["plain", "noise", "tiles", "stripes", "blades", "leaves", "bark", "bricks", "sky"] = "noise"
+    texture: Literal["plain", "noise", "tiles", "stripes", "blades", "leaves", "bark", "bricks", "sky"] = (
+        "noise"
+    )
     texture_scale_m: float = Field(0.5, gt=0)  # period of the texture pattern
     reflectivity: float = Field(0.3, ge=0, le=1)  # LiDAR intensity at normal incidence
 
@@ -487,20 +493,73 @@ class SimClassTable(Section):
 
     sky: SimClassConfig = _cls("strict", 4.0, "sky", (150, 185, 225), texture="sky", reflectivity=0.0)
     pavement: SimClassConfig = _cls("preferred", 0.0, "pavement", (140, 140, 138), texture_scale_m=0.3)
-    tile: SimClassConfig = _cls("preferred", 0.0, "pavement", (176, 112, 92), texture="tiles", texture_scale_m=0.4)
-    gravel: SimClassConfig = _cls("preferred", 0.5, "pavement", (168, 158, 140), color_jitter=0.18, texture_scale_m=0.08)
-    grass: SimClassConfig = _cls("soft", 2.0, "grass", (84, 138, 56), color_jitter=0.2, texture="blades", texture_scale_m=0.15, reflectivity=0.45)
+    tile: SimClassConfig = _cls(
+        "preferred", 0.0, "pavement", (176, 112, 92), texture="tiles", texture_scale_m=0.4
+    )
+    gravel: SimClassConfig = _cls(
+        "preferred", 0.5, "pavement", (168, 158, 140), color_jitter=0.18, texture_scale_m=0.08
+    )
+    grass: SimClassConfig = _cls(
+        "soft",
+        2.0,
+        "grass",
+        (84, 138, 56),
+        color_jitter=0.2,
+        texture="blades",
+        texture_scale_m=0.15,
+        reflectivity=0.45,
+    )
     dirt: SimClassConfig = _cls("soft", 1.5, "grass", (128, 100, 72), color_jitter=0.15, texture_scale_m=0.4)
-    sand: SimClassConfig = _cls("soft", 2.0, "grass", (214, 192, 146), color_jitter=0.08, texture_scale_m=0.25)
+    sand: SimClassConfig = _cls(
+        "soft", 2.0, "grass", (214, 192, 146), color_jitter=0.08, texture_scale_m=0.25
+    )
     curb: SimClassConfig = _cls("soft", 1.0, "pavement", (196, 196, 190), height_m=0.12, texture="plain")
-    bush: SimClassConfig = _cls("strict", 3.0, "tree", (52, 98, 42), height_m=0.9, color_jitter=0.25, texture="leaves", texture_scale_m=0.2, reflectivity=0.4)
-    tree: SimClassConfig = _cls("strict", 3.0, "tree", (96, 70, 48), texture="bark", texture_scale_m=0.1, reflectivity=0.35)
-    wall: SimClassConfig = _cls("strict", 3.0, "wall", (172, 162, 150), height_m=1.2, texture="bricks", texture_scale_m=0.3)
-    building: SimClassConfig = _cls("strict", 3.0, "wall", (205, 196, 180), height_m=8.0, texture="stripes", texture_scale_m=1.5, reflectivity=0.5)
-    stairs: SimClassConfig = _cls("strict", 3.0, "stairs", (168, 164, 158), height_m=0.16, texture="stripes", texture_scale_m=0.3)
-    hole: SimClassConfig = _cls("strict", 3.0, "hole", (62, 48, 36), height_m=-0.7, texture_scale_m=0.3, reflectivity=0.15)
-    person: SimClassConfig = _cls("strict", 3.0, "person", (60, 70, 120), height_m=1.75, texture="plain", reflectivity=0.3)
-    canopy: SimClassConfig = _cls("strict", 3.0, "tree", (48, 100, 40), color_jitter=0.3, texture="leaves", texture_scale_m=0.35, reflectivity=0.4)
+    bush: SimClassConfig = _cls(
+        "strict",
+        3.0,
+        "tree",
+        (52, 98, 42),
+        height_m=0.9,
+        color_jitter=0.25,
+        texture="leaves",
+        texture_scale_m=0.2,
+        reflectivity=0.4,
+    )
+    tree: SimClassConfig = _cls(
+        "strict", 3.0, "tree", (96, 70, 48), texture="bark", texture_scale_m=0.1, reflectivity=0.35
+    )
+    wall: SimClassConfig = _cls(
+        "strict", 3.0, "wall", (172, 162, 150), height_m=1.2, texture="bricks", texture_scale_m=0.3
+    )
+    building: SimClassConfig = _cls(
+        "strict",
+        3.0,
+        "wall",
+        (205, 196, 180),
+        height_m=8.0,
+        texture="stripes",
+        texture_scale_m=1.5,
+        reflectivity=0.5,
+    )
+    stairs: SimClassConfig = _cls(
+        "strict", 3.0, "stairs", (168, 164, 158), height_m=0.16, texture="stripes", texture_scale_m=0.3
+    )
+    hole: SimClassConfig = _cls(
+        "strict", 3.0, "hole", (62, 48, 36), height_m=-0.7, texture_scale_m=0.3, reflectivity=0.15
+    )
+    person: SimClassConfig = _cls(
+        "strict", 3.0, "person", (60, 70, 120), height_m=1.75, texture="plain", reflectivity=0.3
+    )
+    canopy: SimClassConfig = _cls(
+        "strict",
+        3.0,
+        "tree",
+        (48, 100, 40),
+        color_jitter=0.3,
+        texture="leaves",
+        texture_scale_m=0.35,
+        reflectivity=0.4,
+    )
 
 
 _SURFACE_CLASSES = {"pavement", "tile", "gravel", "grass", "dirt", "sand"}

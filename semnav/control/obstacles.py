@@ -67,3 +67,28 @@ def obstacle_map_from_heights(
     lo = cv2.erode(np.where(known, h, 1e4).astype(np.float32), kernel)
     obstacle = known & (hi - lo > step_m) & (hi > -1e3) & (lo < 1e3)
     return ObstacleMap(obstacle, clearance_from(obstacle, resolution_m), x_min_m, y_min_m, resolution_m, pose)
+
+
+def remember_obstacles(
+    new: ObstacleMap, known: np.ndarray, old: ObstacleMap | None, now: float, memory_s: float
+) -> ObstacleMap:
+    """Obstacle cells of earlier scans that the newest scan does not see (its cell has no return,
+    e.g. in the LiDAR's near blind ring) stay obstacles for `memory_s` after they were last seen,
+    moved into the new base frame with odometry. Obstacles are only ever detected within one
+    scan, so the unknown height offset between scans (2-D odometry has no z) never makes one."""
+    seen = np.where(new.obstacle, np.float32(now), np.float32(-np.inf)).astype(np.float32)
+    if old is not None and old.seen_s is not None and memory_s > 0:
+        ix, iy = np.nonzero(old.obstacle & (old.seen_s >= now - memory_s))
+        if ix.size:
+            r = old.resolution_m
+            centres = np.stack([old.x_min_m + (ix + 0.5) * r, old.y_min_m + (iy + 0.5) * r], axis=1)
+            xy = new.pose.to_base(old.pose.to_odom(centres))
+            jx = np.floor((xy[:, 0] - new.x_min_m) / new.resolution_m).astype(np.int64)
+            jy = np.floor((xy[:, 1] - new.y_min_m) / new.resolution_m).astype(np.int64)
+            h, w = new.obstacle.shape
+            ok = (jx >= 0) & (jx < h) & (jy >= 0) & (jy < w)
+            jx, jy, t = jx[ok], jy[ok], old.seen_s[ix[ok], iy[ok]]
+            unseen = ~known[jx, jy]
+            seen[jx[unseen], jy[unseen]] = np.maximum(seen[jx[unseen], jy[unseen]], t[unseen])
+    obstacle = np.isfinite(seen)
+    return with_obstacles(new, obstacle, seen)

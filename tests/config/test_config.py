@@ -29,9 +29,24 @@ def test_shipped_config_is_valid_and_matches_the_paper():
     assert cfg.model.n_points == 2560 and cfg.model.n_clouds == 3
     assert (cfg.model.feature_dim, cfg.model.latent_dim) == (256, 512)
     sel = cfg.selection
-    assert (sel.gamma, sel.alpha1, sel.alpha2, sel.occlusion_cost, sel.occlusion_threshold) == (0.8, 2, 0.2, 2, 2)
+    assert (sel.gamma, sel.alpha1, sel.alpha2, sel.occlusion_cost, sel.occlusion_threshold) == (
+        0.8,
+        2,
+        0.2,
+        2,
+        2,
+    )
     costs = {c.name: c.cost for c in cfg.segmentation.classes}
-    assert costs == {"pavement": 0, "grass": 2, "tree": 3, "wall": 3, "stairs": 3, "person": 3, "hole": 3, "sky": 4}
+    assert costs == {
+        "pavement": 0,
+        "grass": 2,
+        "tree": 3,
+        "wall": 3,
+        "stairs": 3,
+        "person": 3,
+        "hole": 3,
+        "sky": 4,
+    }
     assert cfg.training.collision_weight == 10 and cfg.training.lr == 1e-3
 
 
@@ -151,7 +166,9 @@ def test_defaults_equal_shipped_file():
 
 
 def _cli(*args: str, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "semnav", *args], capture_output=True, text=True, cwd=ROOT, **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "semnav", *args], capture_output=True, text=True, cwd=ROOT, **kw
+    )
 
 
 def test_cli_config_check_exit_codes(tmp_path):

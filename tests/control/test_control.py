@@ -5,7 +5,7 @@ import pytest
 
 from semnav.config.schema import PlannerConfig, RobotConfig, SafetyConfig
 from semnav.control.dwa import DWAPlanner
-from semnav.control.obstacles import obstacle_map_from_heights
+from semnav.control.obstacles import obstacle_map_from_heights, remember_obstacles
 from semnav.control.path import lookahead_point
 from semnav.control.pure_pursuit import PurePursuitPlanner
 from semnav.control.safety import GateInputs, SafetyGate
@@ -120,8 +120,6 @@ def test_geometry_helpers():
 
 
 def test_obstacle_memory_keeps_unseen_cells_moves_them_and_forgets_them():
-    from runtime.tasks.observation import remember_obstacles
-
     # A post 2 m ahead, seen at t = 0.
     h = np.zeros((180, 180), np.float32)
     h[30:33, 89:92] = 1.0  # x in [2.0, 2.3), y in [-0.1, 0.2)
