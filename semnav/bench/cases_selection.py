@@ -259,7 +259,7 @@ CASES: list[BenchCase] = [
         "collision_filter",
         "per-trajectory Python loop, same densification",
         _collision_setup,
-        notes="K=200 x 12, 0.5-2 m/s, step 0.1 m; footprint max filter included",
+        notes="K=200 x 12, 0.5-2 m/s, step collision.densify_step_m (default 0.1 m); footprint max filter included",
         baseline_repeats=3,
     ),
     BenchCase(

@@ -200,17 +200,15 @@ def collision_filter(
     a = pts[:, :-1] - cum[:, :-1, None] * unit  # (K, T, 2) [m]
     inv_res = 1.0 / fmap.resolution_m
     x0, y0 = fmap.origin_m
-    tables = (
-        (a[..., 1] - y0) * inv_res,  # map column j <- y
-        (a[..., 0] - x0) * inv_res,  # map row i <- x
-        unit[..., 1] * inv_res,
-        unit[..., 0] * inv_res,
-    )
+    table = np.empty((T, K, 4), np.float32)  # one 4-channel image, read by a single remap
+    table[..., 0] = ((a[..., 1] - y0) * inv_res).T  # map column j <- y
+    table[..., 1] = ((a[..., 0] - x0) * inv_res).T  # map row i <- x
+    table[..., 2] = (unit[..., 1] * inv_res).T
+    table[..., 3] = (unit[..., 0] * inv_res).T
     cols = np.ascontiguousarray(np.broadcast_to(np.arange(K, dtype=np.float32), (S, K)))
-    seg_rows = seg_idx.astype(np.float32)
-    a_col, a_row, col, row = (
-        _gather(np.ascontiguousarray(t.T, np.float32), seg_rows, cols) for t in tables
-    )  # each (S, K)
+    per_sample = _gather(table, seg_idx.astype(np.float32), cols)  # (S, K, 4)
+    a_col, a_row = per_sample[..., 0], per_sample[..., 1]
+    col, row = per_sample[..., 2].copy(), per_sample[..., 3].copy()  # (S, K) contiguous
     # Arc length of each sample, held at the path's end: samples past a shorter path's end sit on
     # its last waypoint and re-test it.
     s = np.minimum(np.arange(S, dtype=np.float32)[:, None] * np.float32(step), length.astype(np.float32))
