@@ -134,13 +134,10 @@ def _sampled_length(
     n_x, n_y = fmap.z_max_m.shape
     x1, y1 = x0 + n_x * fmap.resolution_m, y0 + n_y * fmap.resolution_m
     x, y = pts[..., 0], pts[..., 1]  # (K, T+1)
-    a, b = slice(None, -1), slice(1, None)
-    off = (
-        ((x[:, a] < x0) & (x[:, b] < x0))
-        | ((x[:, a] >= x1) & (x[:, b] >= x1))
-        | ((y[:, a] < y0) & (y[:, b] < y0))
-        | ((y[:, a] >= y1) & (y[:, b] >= y1))
-    )  # (K, T) segment cannot touch the map
+    # Cohen-Sutherland out-codes: a segment whose two ends share a bit lies beyond that edge.
+    code = (x < x0).view(np.uint8) | ((x >= x1).view(np.uint8) << 1)
+    code |= ((y < y0).view(np.uint8) << 2) | ((y >= y1).view(np.uint8) << 3)  # (K, T+1)
+    off = (code[:, :-1] & code[:, 1:]) != 0  # (K, T) segment cannot touch the map
     T = off.shape[1]
     touching = ~off
     last = np.where(touching.any(axis=1), T - 1 - np.argmax(touching[:, ::-1], axis=1), -1)  # (K,)
@@ -173,8 +170,9 @@ def collision_filter(
         return CollisionResult(empty.astype(bool), empty.astype(np.int64), empty, step, m * step, 0)
 
     # --- path geometry per segment, (K, T) ------------------------------------------------------------
-    bad_wp = ~np.isfinite(w).all(axis=2)  # (K, T)
-    w = np.where(bad_wp[:, :, None], 0.0, w)
+    bad_wp = ~np.isfinite(w[..., 0] + w[..., 1])  # (K, T); the sum is finite iff both are
+    if bad_wp.any():
+        w = np.where(bad_wp[:, :, None], 0.0, w)
     pts = np.concatenate([np.broadcast_to(np.asarray(start_xy, float), (K, 1, 2)), w], axis=1)  # (K, T+1, 2)
     seg = np.diff(pts, axis=1)  # (K, T, 2)
     seg_len = np.hypot(seg[..., 0], seg[..., 1])  # (K, T)
