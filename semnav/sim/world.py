@@ -116,7 +116,25 @@ class World:
         return np.array([_polyline_length(p) for p in self.walkways], dtype=np.float32)
 
     def people_at(self, t_s: float) -> tuple[F32, F32]:
-        """Positions (N, 2) [m] and headings (N,) [rad] of the people at time `t_s`."""
+        """Positions (N, 2) [m] and headings (N,) [rad] of the people at time `t_s`.
+
+        Vectorised over people, with each walkway's segments and arc lengths computed once per
+        world, and the last answer kept: the physics step and the LiDAR ask for the same instant.
+        The arithmetic is the per-person loop's (`_people_at_loop`), so results are identical.
+        """
+        if len(self.people) == 0:
+            return np.zeros((0, 2), dtype=np.float32), np.zeros(0, dtype=np.float32)
+        tab = self.__dict__.get("_people_table")
+        if tab is None or tab.people is not self.people or tab.walkways is not self.walkways:
+            tab = self.__dict__["_people_table"] = _PeopleTable.build(self)  # new crowd: rebuilt
+        if tab.last is not None and tab.last[0] == t_s:
+            return tab.last[1].copy(), tab.last[2].copy()
+        pos, heading = tab.at(t_s)
+        tab.last = (t_s, pos, heading)
+        return pos.copy(), heading.copy()
+
+    def _people_at_loop(self, t_s: float) -> tuple[F32, F32]:
+        """The reference per-person implementation of `people_at` (tests compare the two)."""
         n = len(self.people)
         pos = np.zeros((n, 2), dtype=np.float32)
         heading = np.zeros(n, dtype=np.float32)
@@ -273,3 +291,66 @@ def add_tree(
     top[...] = np.fmax(top, nt)
     row = np.array([[x_m, y_m, trunk_r, canopy_r, zc, hh, g]], dtype=np.float32)
     world.trees = np.concatenate([world.trees, row]) if world.trees.size else row
+
+
+@dataclass
+class _PeopleTable:
+    """Every person's walkway as padded arrays (N, M) (M = the longest walkway's segment count)."""
+
+    start: NDArray[np.float64]  # (N, M, 2) segment start points (float32 values)
+    seg: NDArray[np.float64]  # (N, M, 2) segment vectors (float32 values)
+    seg_len: NDArray[np.float64]  # (N, M) segment lengths (float32 values), padding 0
+    cum: NDArray[np.float64]  # (N, M + 1) arc length at each vertex, padding +inf
+    n_seg: NDArray[np.intp]  # (N,)
+    total: NDArray[np.float64]  # (N,) walkway length (float32 sum)
+    first: NDArray[np.float32]  # (N, 2) first vertex (people on zero-length walkways stay there)
+    phase: NDArray[np.float64]  # (N,)
+    speed: NDArray[np.float64]  # (N,)
+    people: People  # what the table was built from (identity checked)
+    walkways: list[F32]
+    last: tuple[float, F32, F32] | None = None  # the latest (t, positions, headings)
+
+    @classmethod
+    def build(cls, world: World) -> _PeopleTable:
+        ppl = world.people
+        n = len(ppl)
+        lines = [world.walkways[int(ppl.walkway[k])] for k in range(n)]
+        m = max(max(len(ln) - 1 for ln in lines), 1)
+        start = np.zeros((n, m, 2))
+        seg = np.zeros((n, m, 2))
+        seg_len = np.zeros((n, m))
+        cum = np.full((n, m + 1), np.inf)
+        n_seg = np.zeros(n, dtype=np.intp)
+        total = np.zeros(n)
+        first = np.zeros((n, 2), dtype=np.float32)
+        for k, line in enumerate(lines):
+            d = np.diff(line, axis=0)  # float32, as in the loop
+            dl = np.hypot(d[:, 0], d[:, 1])
+            p = len(dl)
+            n_seg[k] = p
+            start[k, :p], seg[k, :p], seg_len[k, :p] = line[:-1], d, dl
+            cum[k, 0] = 0.0
+            cum[k, 1 : p + 1] = np.cumsum(dl)
+            total[k] = float(dl.sum())
+            first[k] = line[0]
+        phase = ppl.phase_m.astype(np.float64)
+        speed = ppl.speed_mps.astype(np.float64)
+        return cls(start, seg, seg_len, cum, n_seg, total, first, phase, speed, ppl, world.walkways)
+
+    def at(self, t_s: float) -> tuple[F32, F32]:
+        n = self.total.size
+        moving = self.total > 0
+        period = np.where(moving, 2 * self.total, 1.0)
+        s = np.mod(self.phase + self.speed * t_s, period)
+        forward = s <= self.total
+        s = np.where(forward, s, 2 * self.total - s)
+        m = np.clip((self.cum <= s[:, None]).sum(axis=1) - 1, 0, np.maximum(self.n_seg - 1, 0))
+        rows = np.arange(n)
+        f = (s - self.cum[rows, m]) / np.maximum(self.seg_len[rows, m], 1e-9)
+        seg = self.seg[rows, m]
+        pos = (self.start[rows, m] + f[:, None] * seg).astype(np.float32)
+        d = np.where(forward[:, None], seg, -seg).astype(np.float32)
+        heading = np.arctan2(d[:, 1], d[:, 0]).astype(np.float32)
+        pos[~moving] = self.first[~moving]
+        heading[~moving] = 0.0
+        return pos, heading

@@ -83,3 +83,27 @@ def test_people_move_deterministically(world: World) -> None:
     step = np.hypot(*(p1 - p0).T)
     assert (step <= 1.6 + 1e-3).all() and (step > 0.5).any()
     np.testing.assert_array_equal(world.people_at(3.0)[0], world.people_at(3.0)[0])
+
+
+def test_people_at_matches_the_per_person_loop(world: World) -> None:
+    assert len(world.people) > 0
+    for t in (0.0, 0.37, 12.5, 333.3, 1e4 + 0.01):
+        for got, want in zip(world.people_at(t), world._people_at_loop(t), strict=True):
+            np.testing.assert_array_equal(got, want)
+
+
+def test_people_at_on_a_zero_length_walkway_and_a_replaced_crowd() -> None:
+    from semnav.sim.world import People
+
+    z = np.zeros((4, 4), np.float32)
+    w = World(
+        0.1, z, z.copy(), np.zeros((4, 4), np.uint8), z, z, np.zeros((0, 7), np.float32),
+        [np.array([[1.0, 1.0], [1.0, 1.0]], np.float32), np.array([[0, 0], [3, 0], [3, 4]], np.float32)],
+        People(np.array([0, 1, 1]), np.array([1.0, 1.0, 0.5], np.float32), np.array([0, 2.0, 9.0], np.float32)),
+    )  # fmt: skip
+    for t in (0.0, 1.0, 4.5, 7.25):
+        for got, want in zip(w.people_at(t), w._people_at_loop(t), strict=True):
+            np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(w.people_at(0.0)[0][0], [1.0, 1.0])  # stays on its point
+    w.people = People(np.array([1]), np.array([1.0], np.float32), np.array([1.0], np.float32))
+    np.testing.assert_array_equal(w.people_at(0.0)[0], [[1.0, 0.0]])  # the new crowd, not the cache
