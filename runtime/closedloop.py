@@ -94,6 +94,7 @@ class ClosedLoop:
         source: CandidateSource | None = None,
         faults: dict[str, Any] | None = None,
         sensor_hz: dict[str, float] | None = None,
+        lazy_sensors: bool = True,
         keep_candidates: bool = False,
         record_commands: bool = False,
         camera_scale: float = 1.0,
@@ -104,15 +105,22 @@ class ClosedLoop:
         src = source or make_source(cfg)
         self.rt = Runtime(cfg, self.clock, seg, src, seed=seed)
         self.ep = SimEpisode(cfg, world, start, goal_xy, seed=seed, lidar_range_m=reader_lidar_range_m(cfg))
-        # Render a sensor only as often as a task reads it: the observation task takes the latest
-        # cloud at its rate, segmentation the latest image at its rate. The sim task runs first at
-        # each tick, so a frame rendered at t is the one the reader snapshots at t. `sensor_hz`
-        # overrides this (e.g. the real sensor rates, to exercise dropped frames).
-        hz = {
-            "lidar": min(cfg.rates.inputs.lidar.rate_hz, cfg.rates.tasks.observation_hz),
-            "camera": min(cfg.rates.inputs.camera.rate_hz, cfg.rates.tasks.segmentation_hz),
-            **(sensor_hz or {}),
-        }
+        # Lazy sensors (the default): render a sensor only as often as a task reads it. The
+        # observation task takes the latest cloud at its rate, segmentation the latest image at
+        # its rate; the sim task runs first at each tick, so a frame rendered at t is the one the
+        # reader snapshots at t, stamped t: the tasks see what they would see from the real sensor
+        # rates, minus the frames no task reads. `lazy_sensors=False` renders at the real rates
+        # (`rates.inputs`), and `sensor_hz` overrides either (e.g. to exercise dropped frames).
+        real = {"lidar": cfg.rates.inputs.lidar.rate_hz, "camera": cfg.rates.inputs.camera.rate_hz}
+        hz = (
+            {
+                "lidar": min(real["lidar"], cfg.rates.tasks.observation_hz),
+                "camera": min(real["camera"], cfg.rates.tasks.segmentation_hz),
+            }
+            if lazy_sensors
+            else real
+        )
+        hz.update(sensor_hz or {})
         self.sim_task = SimWorldTask(
             self.ep,
             self.rt.board,
@@ -216,6 +224,7 @@ def run_episode(
     """One closed-loop episode to its end (goal reached, collision or timeout).
 
     `options` are `ClosedLoop`'s: timeout_s, seed, segmenter, source, faults, sensor_hz,
+    lazy_sensors (default True: each sensor rendered at its reader's rate, see `ClosedLoop`),
     keep_candidates, record_commands, camera_scale (< 1 renders the simulated camera at that
     fraction of its resolution and upsamples it: cheaper, and the runtime still sees the
     configured camera).
