@@ -155,6 +155,7 @@ model:
   heatmap_size_m: 18.0       # I_seg side [m]
   heatmap_x_min_m: -1.0      # I_seg rear edge [m]: forward-facing like the elevation map
   heatmap_sigma_px: 5.0      # G_sigma [px]
+  velocity_std_max_mps: 0.5  # bound on the decoder's per-step velocity std [m/s]
 
 generator:
   kind: navae
@@ -164,7 +165,7 @@ generator:
   accel_mode: speed         # speed: change of |v| between waypoints; vector: |dv| incl. turning
   seg_filter: true          # drop candidates with a waypoint in non-traversable I_seg
   seg_threshold: 0.8        # I_seg below this is non-traversable (I_seg: 0 obstacle, 1 unseen, 2 free)
-  velocity_noise: 1.0       # scale of the per-step velocity sampling noise (1 = sample as the paper)
+  velocity_noise: 0.0       # per-step velocity sampling noise; 0 = mean velocities given z (diversity from z)
   device: auto
   threads: 2
 
@@ -179,11 +180,13 @@ training:
   loss: lme
   collision_loss: true
   collision_weight: 10.0
-  beta:
-    start: 0.0
+  beta:                         # KL weight: start for warmup_epochs, then a linear ramp to end
+    start: 0.1
     end: 1.0
-    warmup_epochs: 5
-    ramp_epochs: 10
+    warmup_epochs: 0
+    ramp_epochs: 4
+  prior_samples: 6              # S prior samples z_p per context in each step
+  coverage_weight: 1.0          # prior coverage term (0 = the paper's objective; MODEL_CARD)
   collision_sigma_px: 2.0       # GK smoothing of the semantic map for L_col [px]
   collision_soft_weight: 0.25   # M_sem of soft cells (grass, dirt); strict cells = 1
   val_fraction: 0.1             # fraction of worlds held out for validation

@@ -293,6 +293,7 @@ class ModelConfig(Section):
     heatmap_size_m: float = Field(18.0, gt=0)
     heatmap_x_min_m: float = -1.0  # rear edge of I_seg: forward-facing like the elevation map
     heatmap_sigma_px: float = Field(5.0, gt=0)
+    velocity_std_max_mps: float = Field(0.5, gt=0)  # bound on the decoder's per-step velocity std
 
 
 class GeneratorConfig(Section):
@@ -304,16 +305,20 @@ class GeneratorConfig(Section):
     accel_mode: Literal["speed", "vector"] = "speed"
     seg_filter: bool = True  # drop candidates falling in non-traversable I_seg
     seg_threshold: float = Field(0.8, ge=0, le=2)  # a waypoint with I_seg below this is non-traversable
-    velocity_noise: float = Field(1.0, ge=0)  # scale of the per-step velocity sampling noise (1 = paper)
+    # scale of the per-step velocity sampling noise; 0 = integrate the mean velocities given z
+    # (independent per-step noise breaks the acceleration filter: docs/MODEL_CARD.md)
+    velocity_noise: float = Field(0.0, ge=0)
     device: Literal["auto", "cpu", "cuda"] = "auto"
     threads: int = Field(2, ge=1)
 
 
 class BetaSchedule(Section):
-    start: float = Field(0.0, ge=0)
+    # a non-zero start: with beta = 0 the posterior drifts away from the prior (KL ~ 6,000 nats)
+    # and prior samples land where the decoder never learnt anything (docs/MODEL_CARD.md)
+    start: float = Field(0.1, ge=0)
     end: float = Field(1.0, ge=0)
-    warmup_epochs: int = Field(5, ge=0)  # beta stays at start until reconstruction is good
-    ramp_epochs: int = Field(10, ge=0)
+    warmup_epochs: int = Field(0, ge=0)  # beta stays at start this many epochs...
+    ramp_epochs: int = Field(4, ge=0)  # ...then ramps linearly to end
 
 
 class TrainingConfig(Section):
@@ -328,6 +333,8 @@ class TrainingConfig(Section):
     collision_loss: bool = True  # false = the NoCol ablation
     collision_weight: float = Field(10.0, ge=0)  # lambda
     beta: BetaSchedule = BetaSchedule()
+    prior_samples: int = Field(6, gt=0)  # S prior samples z_p per context and step
+    coverage_weight: float = Field(1.0, ge=0)  # prior coverage term (semnav.models.losses; 0 = paper)
     collision_sigma_px: float = Field(2.0, gt=0)  # GK: smoothing of the semantic map for L_col [px]
     collision_soft_weight: float = Field(0.25, ge=0, le=1)  # M_sem value of soft cells (strict = 1)
     val_fraction: float = Field(0.1, ge=0, lt=1)  # held-out worlds for validation

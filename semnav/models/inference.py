@@ -34,7 +34,7 @@ class GeneratorSettings:
     accel_mode: Literal["speed", "vector"] = "speed"
     seg_filter: bool = True
     seg_threshold: float = 0.8
-    velocity_noise: float = 1.0
+    velocity_noise: float = 0.0
     max_point_height_m: float | None = 1.2  # points above this (canopies) stay out of I_seg
 
     @classmethod

@@ -9,6 +9,7 @@ can be tested on their own; `navae_loss` wires them to the network.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -92,6 +93,7 @@ class LossWeights:
     collision: float = 10.0  # lambda
     loss: Literal["lme", "musevae"] = "lme"
     use_collision: bool = True
+    coverage: float = 0.0  # weight of the prior coverage term (0 = the paper's objective)
 
 
 @dataclass
@@ -101,15 +103,27 @@ class LossTerms:
     recon_post: torch.Tensor  # ()
     kl: torch.Tensor  # ()
     col: torch.Tensor  # ()
+    recon_cover: torch.Tensor  # ()
 
     def as_floats(self) -> dict[str, float]:
-        return {
-            k: float(getattr(self, k).detach()) for k in ("total", "recon_prior", "recon_post", "kl", "col")
-        }
+        keys = ("total", "recon_prior", "recon_post", "kl", "col", "recon_cover")
+        return {k: float(getattr(self, k).detach()) for k in keys}
+
+
+def coverage_nll(ll: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """-(1/M) sum_m log( (1/S) sum_s p(y_m | z_s, x) ): every ground-truth path near some sample.
+
+    The dual of eq. navae-recon-loss over S prior samples: log-mean-exp over the samples for each
+    path, where the paper's term takes it over the paths for each sample. It asks the prior to
+    cover all M paths at once, which a single sample per context cannot. ll: (B, S, M). (B,)
+    """
+    s = ll.shape[1]
+    per_path = torch.logsumexp(ll, dim=1) - math.log(s)  # (B, M)
+    return -masked_mean(per_path, mask)
 
 
 def combine_losses(
-    ll_prior: torch.Tensor,  # (B, M) log p(y_m | z_p, x)
+    ll_prior: torch.Tensor,  # (B, M) or (B, S, M): log p(y_m | z_p^s, x)
     ll_post: torch.Tensor,  # (B, M) log p(y_m | z_q^m, x)
     kl: torch.Tensor,  # (B, M) KL(p || q_m)
     col: torch.Tensor,  # (B,) collision loss of the prior samples
@@ -121,22 +135,31 @@ def combine_losses(
     w.loss = "lme": L_recon = eq. navae-recon-loss (log-mean-exp for the prior, plain likelihood for
     the posterior). w.loss = "musevae": the BaseL ablation, eq. elbo (plain likelihood for both).
     Log-likelihoods are sums over the 2 T waypoint coordinates and KL a sum over the latent axes,
-    as in the paper's formulas; samples without any ground-truth path are skipped.
+    as in the paper's formulas; samples without any ground-truth path are skipped. With S prior
+    samples per context, the prior term is averaged over them (a Monte Carlo estimate of the
+    expectation over z_p) and w.coverage > 0 adds `coverage_nll`.
     """
     has_path = mask.any(dim=-1)  # (B,) samples with at least one path
     keep = has_path.to(ll_prior.dtype)
     denom = keep.sum().clamp(min=1.0)
-    prior_nll = lme_nll(ll_prior, mask) if w.loss == "lme" else plain_nll(ll_prior, mask)
+    ll3 = ll_prior if ll_prior.ndim == 3 else ll_prior.unsqueeze(1)  # (B, S, M)
+    mask3 = mask.unsqueeze(1)  # (B, 1, M)
+    prior_nll = (lme_nll(ll3, mask3) if w.loss == "lme" else plain_nll(ll3, mask3)).mean(dim=1)  # (B,)
     post_nll = plain_nll(ll_post, mask)
     kl_b = masked_mean(kl, mask)
     recon_prior = (prior_nll * keep).sum() / denom
     recon_post = (post_nll * keep).sum() / denom
     kl_mean = (kl_b * keep).sum() / denom
     col_mean = col.mean() if w.use_collision else col.new_zeros(())
+    cov_mean = (coverage_nll(ll3, mask) * keep).sum() / denom
     total = recon_prior + recon_post + w.beta * kl_mean
     if w.use_collision:
         total = total + w.collision * col_mean
-    return LossTerms(total=total, recon_prior=recon_prior, recon_post=recon_post, kl=kl_mean, col=col_mean)
+    if w.coverage > 0:
+        total = total + w.coverage * cov_mean
+    return LossTerms(
+        total=total, recon_prior=recon_prior, recon_post=recon_post, kl=kl_mean, col=col_mean, recon_cover=cov_mean
+    )
 
 
 def beta_at(epoch: float, start: float, end: float, warmup_epochs: int, ramp_epochs: int) -> float:

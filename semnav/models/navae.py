@@ -38,7 +38,6 @@ from semnav.models.heatmap import MapGeometry
 from semnav.models.pointnet import PointNetConfig
 
 LOG_SIGMA_MIN = -5.0
-LOG_SIGMA_MAX = 1.0
 LOGVAR_MIN = -12.0
 LOGVAR_MAX = 6.0
 
@@ -60,6 +59,7 @@ class NavaeConfig:
     heatmap_x_min_m: float = -1.0
     heatmap_y_min_m: float = -9.0
     heatmap_sigma_px: float = 5.0
+    velocity_std_max_mps: float = 0.5  # upper bound of the decoder's per-step velocity std
     pointnet: PointNetConfig = field(default_factory=PointNetConfig)
 
     @property
@@ -98,6 +98,7 @@ class NavaeConfig:
             heatmap_x_min_m=getattr(m, "heatmap_x_min_m", -size / 2),
             heatmap_y_min_m=-size / 2,
             heatmap_sigma_px=m.heatmap_sigma_px,  # type: ignore[attr-defined]
+            velocity_std_max_mps=getattr(m, "velocity_std_max_mps", 0.5),
             pointnet=pointnet or PointNetConfig(),
         )
 
@@ -156,6 +157,15 @@ class NaVAE(nn.Module):
         self.dec_step = nn.Linear(2 + 2 + self.local_channels, 3 * h, bias=False)
         self.dec_hh = nn.Linear(h, 3 * h)
         self.dec_out = nn.Linear(h, 4)
+
+    @property
+    def log_sigma_max(self) -> float:
+        """Upper bound of the normalised log velocity std (velocity_std_max_mps / v_max).
+
+        A bounded spread keeps the likelihood from explaining several ground-truth paths with one
+        wide Gaussian: the mean must commit to a path, so the latent z has to carry the choice.
+        """
+        return math.log(self.cfg.velocity_std_max_mps / self.cfg.max_speed_mps)
 
     # ------------------------------------------------------------------ prior encoder
     def encode_goal(self, goal: torch.Tensor) -> torch.Tensor:
@@ -238,6 +248,7 @@ class NaVAE(nn.Module):
         v = ctx.v0.unsqueeze(1).expand(b, s, 2)  # (B, S, 2) normalised
         pos = z.new_zeros(b, s, 2)  # (B, S, 2) [m]
         step_m = self.cfg.max_speed_mps * self.cfg.waypoint_dt_s
+        log_sigma_max = self.log_sigma_max
         mus, log_sigmas, positions = [], [], []
         for _ in range(t_steps):
             local = self._read_map(ctx, pos)  # (B, S, C)
@@ -251,7 +262,7 @@ class NaVAE(nn.Module):
             h = (1.0 - u) * n + u * h  # (B, S, H)
             out = self.dec_out(h)  # (B, S, 4)
             v = torch.tanh(out[..., :2]) * 1.25  # normalised velocity, |v| <= 1.25 v_max per axis
-            log_sigma = out[..., 2:].clamp(LOG_SIGMA_MIN, LOG_SIGMA_MAX)
+            log_sigma = (log_sigma_max - F.softplus(out[..., 2:])).clamp(min=LOG_SIGMA_MIN)
             pos = pos + v * step_m
             mus.append(v)
             log_sigmas.append(log_sigma)
@@ -268,11 +279,22 @@ class NaVAE(nn.Module):
         dec: (B, S, T, .) with S = 1 (broadcast against all M paths) or S = M (one each);
         future_m: (B, M, T, 2) [m]. Returns (B, M), summed over waypoints and axes.
         """
-        step_m = self.cfg.max_speed_mps * self.cfg.waypoint_dt_s
-        var = torch.cumsum(torch.exp(2.0 * dec.log_sigma_v) * step_m**2, dim=2)  # (B, S, T, 2) [m^2]
+        var = self._position_variance(dec)  # (B, S, T, 2) [m^2]
         err2 = (future_m - dec.positions_m) ** 2  # (B, M, T, 2)
         ll = -0.5 * (err2 / var + torch.log(2.0 * math.pi * var))
         return ll.sum(dim=(-1, -2))
+
+    def pairwise_log_likelihood(self, dec: DecoderOutput, future_m: torch.Tensor) -> torch.Tensor:
+        """log p_psi(y_m | z_s, x) for every sample s and path m: (B, S, T, .), (B, M, T, 2) -> (B, S, M)."""
+        var = self._position_variance(dec).unsqueeze(2)  # (B, S, 1, T, 2)
+        err2 = (future_m.unsqueeze(1) - dec.positions_m.unsqueeze(2)) ** 2  # (B, S, M, T, 2)
+        ll = -0.5 * (err2 / var + torch.log(2.0 * math.pi * var))
+        return ll.sum(dim=(-1, -2))
+
+    def _position_variance(self, dec: DecoderOutput) -> torch.Tensor:
+        """Integrated position variance: sum of velocity variances x dt^2, (B, S, T, 2) [m^2]."""
+        step_m = self.cfg.max_speed_mps * self.cfg.waypoint_dt_s
+        return torch.cumsum(torch.exp(2.0 * dec.log_sigma_v) * step_m**2, dim=2)
 
     # ------------------------------------------------------------------ sampling
     def sample_trajectories(

@@ -64,10 +64,13 @@ class NavaeJob:
     collision_weight: float = 10.0
     collision_sigma_px: float = 2.0
     collision_soft_weight: float = 0.25
-    beta_start: float = 0.0
+    beta_start: float = 0.1
     beta_end: float = 1.0
-    beta_warmup_epochs: int = 5
-    beta_ramp_epochs: int = 10
+    beta_warmup_epochs: int = 0
+    beta_ramp_epochs: int = 4
+    prior_samples: int = 1
+    coverage_weight: float = 0.0
+    val_velocity_noise: float = 0.0  # generator.velocity_noise, for the validation metrics
     val_fraction: float = 0.1
     val_samples: int = 20  # K for the validation metrics
     max_point_height_m: float | None = 1.2
@@ -79,25 +82,32 @@ class NavaeJob:
 class NavaeLoss(nn.Module):
     """NaVAE + its objective in one forward, so DDP sees plain tensor outputs."""
 
-    TERMS = ("total", "recon_prior", "recon_post", "kl", "col")
+    TERMS = ("total", "recon_prior", "recon_post", "kl", "col", "recon_cover")
 
     def __init__(
-        self, navae: NaVAE, weights: LossWeights, col_geometry: MapGeometry, col_off_map: float = 0.0
+        self,
+        navae: NaVAE,
+        weights: LossWeights,
+        col_geometry: MapGeometry,
+        col_off_map: float = 0.0,
+        prior_samples: int = 1,
     ) -> None:
         super().__init__()
         self.navae = navae
+        self.prior_samples = prior_samples  # S prior samples z_p per context
         self.weights = weights
         self.col_geometry = col_geometry
         self.col_off_map = col_off_map  # GK(M_sem) beyond the map's edge (as in build_navae_tensors)
 
     def forward(self, b: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-        """Returns (total loss (), the LossTerms stacked (5,))."""
+        """Returns (total loss (), the LossTerms stacked (6,))."""
         m = self.navae
         ctx = m.encode_context(b["lidar_global"], b["states"], b["goal"], b["iseg"])
-        std_p = torch.exp(0.5 * ctx.logvar_p)
-        z_p = (ctx.mu_p + std_p * torch.randn_like(std_p)).unsqueeze(1)  # (B, 1, Z)
+        std_p = torch.exp(0.5 * ctx.logvar_p).unsqueeze(1)  # (B, 1, Z)
+        eps = torch.randn(std_p.shape[0], self.prior_samples, std_p.shape[2], device=std_p.device)
+        z_p = ctx.mu_p.unsqueeze(1) + std_p * eps  # (B, S, Z)
         dec_p = m.decode(ctx, z_p)
-        ll_prior = m.position_log_likelihood(dec_p, b["futures"])  # (B, M)
+        ll_prior = m.pairwise_log_likelihood(dec_p, b["futures"])  # (B, S, M)
         mu_q, logvar_q = m.encode_posterior(ctx, b["futures"])  # (B, M, Z)
         z_q = mu_q + torch.exp(0.5 * logvar_q) * torch.randn_like(mu_q)
         dec_q = m.decode(ctx, z_q)
@@ -195,17 +205,27 @@ def train_navae(job: NavaeJob, info: DistInfo) -> dict[str, Any]:
     torch.manual_seed(job.seed)  # same initial weights on every rank
     navae = NaVAE(job.model).to(job.device)
     seed_everything(job.seed + info.rank)
-    weights = LossWeights(
-        beta=job.beta_start, collision=job.collision_weight, loss=job.loss, use_collision=job.collision
+    def loss_weights(beta: float) -> LossWeights:
+        return LossWeights(
+            beta=beta,
+            collision=job.collision_weight,
+            loss=job.loss,
+            use_collision=job.collision,
+            coverage=job.coverage_weight,
+        )
+
+    loss_module = NavaeLoss(
+        navae,
+        loss_weights(job.beta_start),
+        col_geometry,
+        col_off_map=job.collision_soft_weight,
+        prior_samples=job.prior_samples,
     )
-    loss_module = NavaeLoss(navae, weights, col_geometry, col_off_map=job.collision_soft_weight)
     trainable: nn.Module = DDP(loss_module) if info.enabled else loss_module
 
     def set_beta(epoch: float) -> None:
         beta = beta_at(epoch, job.beta_start, job.beta_end, job.beta_warmup_epochs, job.beta_ramp_epochs)
-        loss_module.weights = LossWeights(
-            beta=beta, collision=job.collision_weight, loss=job.loss, use_collision=job.collision
-        )
+        loss_module.weights = loss_weights(beta)
 
     def step(idx: np.ndarray, epoch: int) -> tuple[torch.Tensor, dict[str, float]]:
         set_beta(epoch)
@@ -225,7 +245,11 @@ def train_navae(job: NavaeJob, info: DistInfo) -> dict[str, Any]:
             _, terms = loss_module(val_set.batch(idx, job.device))
             sums += terms.cpu() * len(idx)
         out = {f"val_{k}": float(v) / len(val_set) for k, v in zip(NavaeLoss.TERMS, sums, strict=True)}
-        out.update(generation_metrics(navae, val_set, col_geometry, job.val_samples, job.seed, job.device))
+        out.update(
+            generation_metrics(
+                navae, val_set, col_geometry, job.val_samples, job.seed, job.device, 64, job.val_velocity_noise
+            )
+        )
         return out
 
     opts = LoopOptions(
@@ -254,6 +278,9 @@ def train_navae(job: NavaeJob, info: DistInfo) -> dict[str, Any]:
             "collision_loss": job.collision,
             "collision_weight": job.collision_weight,
             "beta": [job.beta_start, job.beta_end, job.beta_warmup_epochs, job.beta_ramp_epochs],
+            "prior_samples": job.prior_samples,
+            "coverage_weight": job.coverage_weight,
+            "velocity_std_max_mps": job.model.velocity_std_max_mps,
             "git_commit": git_commit(),
             "torch": torch.__version__,
         },

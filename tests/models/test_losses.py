@@ -8,6 +8,7 @@ from semnav.models.losses import (
     beta_at,
     collision_loss,
     combine_losses,
+    coverage_nll,
     kl_diag_gaussians,
     lme_nll,
     plain_nll,
@@ -124,3 +125,27 @@ def test_leaving_the_map_does_not_escape_the_collision_loss() -> None:
     assert abs(float(cmap[0, 0, 0]) - soft) < 1e-5  # the padding does not fade the edges to free
     # with a free outside (the old behaviour) going backwards would win by a wide margin
     assert float(collision_loss(paths[:, 1:], smooth_cost_map(torch.full((1, 90, 90), soft), 2.0), GEO)) < 0.1
+
+
+def test_coverage_prefers_samples_spread_over_the_paths() -> None:
+    """coverage_nll is low when every path has a sample near it, whatever the paper's term says."""
+    # ll[b, s, m] for S = 2 samples and M = 2 paths: spread = one sample on each path,
+    # collapsed = both samples on path 0.
+    spread = torch.tensor([[[-1.0, -50.0], [-50.0, -1.0]]])
+    collapsed = torch.tensor([[[-1.0, -50.0], [-1.0, -50.0]]])
+    mask = torch.ones(1, 2, dtype=torch.bool)
+    assert float(coverage_nll(spread, mask)) < float(coverage_nll(collapsed, mask)) - 10.0
+    # the paper's LME term (per sample, over the paths) cannot tell the two apart
+    w = LossWeights(beta=0.0, use_collision=False)
+    post, kl, col = torch.zeros(1, 2), torch.zeros(1, 2), torch.zeros(1)
+    a = combine_losses(spread, post, kl, col, mask, w)
+    b = combine_losses(collapsed, post, kl, col, mask, w)
+    assert abs(float(a.recon_prior) - float(b.recon_prior)) < 1e-5
+    # with a weight, the coverage term enters the total; padded paths are ignored
+    wc = LossWeights(beta=0.0, use_collision=False, coverage=1.0)
+    assert float(combine_losses(collapsed, post, kl, col, mask, wc).total) > float(
+        combine_losses(spread, post, kl, col, mask, wc).total
+    )
+    pad = torch.tensor([[True, False]])  # path 1 is padding: only the samples' fit to path 0 counts
+    assert abs(float(coverage_nll(collapsed, pad)) - 1.0) < 1e-5
+    assert abs(float(coverage_nll(spread, pad)) - (1.0 + math.log(2.0))) < 1e-4

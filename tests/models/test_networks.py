@@ -89,3 +89,28 @@ def test_likelihood_prefers_the_decoded_path(tiny_cfg: NavaeConfig) -> None:
 
 def test_config_dict_round_trip(tiny_cfg: NavaeConfig) -> None:
     assert NavaeConfig.from_dict(tiny_cfg.to_dict()) == tiny_cfg
+
+
+def test_pairwise_likelihood_matches_per_pair(tiny_cfg: NavaeConfig) -> None:
+    m = NaVAE(tiny_cfg)
+    ctx = m.encode_context(*_context_inputs(tiny_cfg, 2))
+    dec = m.decode(ctx, torch.randn(2, 3, tiny_cfg.latent_dim))  # S = 3 samples
+    futures = torch.cumsum(torch.rand(2, 4, 12, 2), 2)  # M = 4 paths
+    ll = m.pairwise_log_likelihood(dec, futures)
+    assert ll.shape == (2, 3, 4)
+    for s in range(3):
+        one = type(dec)(dec.mu_v[:, s : s + 1], dec.log_sigma_v[:, s : s + 1], dec.positions_m[:, s : s + 1])
+        assert torch.allclose(ll[:, s], m.position_log_likelihood(one, futures), atol=1e-4)
+
+
+def test_decoder_spread_is_bounded(tiny_cfg: NavaeConfig) -> None:
+    """The velocity std never exceeds velocity_std_max_mps, however large the raw output."""
+    m = NaVAE(tiny_cfg)
+    with torch.no_grad():
+        m.dec_out.bias[2:] = 50.0  # push the raw log-sigma outputs far up
+    with torch.no_grad():
+        ctx = m.encode_context(*_context_inputs(tiny_cfg, 2))
+        dec = m.decode(ctx, torch.randn(2, 5, tiny_cfg.latent_dim))
+    std_mps = torch.exp(dec.log_sigma_v) * tiny_cfg.max_speed_mps
+    assert float(std_mps.max()) <= tiny_cfg.velocity_std_max_mps * (1 + 1e-5)
+    assert float(std_mps.min()) > 0.0
