@@ -158,7 +158,12 @@ def combine_losses(
     if w.coverage > 0:
         total = total + w.coverage * cov_mean
     return LossTerms(
-        total=total, recon_prior=recon_prior, recon_post=recon_post, kl=kl_mean, col=col_mean, recon_cover=cov_mean
+        total=total,
+        recon_prior=recon_prior,
+        recon_post=recon_post,
+        kl=kl_mean,
+        col=col_mean,
+        recon_cover=cov_mean,
     )
 
 

@@ -205,6 +205,7 @@ def train_navae(job: NavaeJob, info: DistInfo) -> dict[str, Any]:
     torch.manual_seed(job.seed)  # same initial weights on every rank
     navae = NaVAE(job.model).to(job.device)
     seed_everything(job.seed + info.rank)
+
     def loss_weights(beta: float) -> LossWeights:
         return LossWeights(
             beta=beta,
@@ -247,7 +248,14 @@ def train_navae(job: NavaeJob, info: DistInfo) -> dict[str, Any]:
         out = {f"val_{k}": float(v) / len(val_set) for k, v in zip(NavaeLoss.TERMS, sums, strict=True)}
         out.update(
             generation_metrics(
-                navae, val_set, col_geometry, job.val_samples, job.seed, job.device, 64, job.val_velocity_noise
+                navae,
+                val_set,
+                col_geometry,
+                job.val_samples,
+                job.seed,
+                job.device,
+                64,
+                job.val_velocity_noise,
             )
         )
         return out
