@@ -74,6 +74,7 @@ elevation:
   resolution_m: 0.1
   canopy_factor: 1.5
   memory_s: 3.0
+  fill_s: 2.0                 # unknown cells keep the heights earlier scans saw there this long [s]
 
 collision:
   theta_max_deg: 25.0

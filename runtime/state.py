@@ -101,6 +101,7 @@ class ElevationState:
     obstacles: ObstacleMap
     pose: Pose2D
     stamp: float
+    seen_s: NDArray[np.float32] | None = None  # (n_x, n_y) when each height was seen; -inf never
 
 
 @dataclass(frozen=True)

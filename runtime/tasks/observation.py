@@ -3,8 +3,8 @@
 Each new LiDAR cloud is moved into the base frame (lidar mount from config), voxelised once to N_p
 points and kept with the odometry pose it was taken at; the last N_l are re-expressed in the
 current base frame at every step (NaVAE's LiDAR input, Sec. III-A.1). The elevation map is built
-from the same clouds, merged, which fills the ring of ground the newest scan cannot see near the
-robot. The state history samples odometry every `model.history_dt_s`. The goal comes from a pose
+from the full newest scan; the cells it leaves unknown (the LiDAR's near blind ring) keep the
+heights earlier scans saw there for `elevation.fill_s` (semnav.selection.elevation.carry_forward). The state history samples odometry every `model.history_dt_s`. The goal comes from a pose
 in the odometry frame or a GPS goal (local ENU around the current fix, odometry assumed
 ENU-aligned, as robot_localization's navsat_transform produces).
 """
@@ -25,7 +25,7 @@ from semnav.control.obstacles import obstacle_map_from_heights, remember_obstacl
 from semnav.data.voxel import voxelise
 from semnav.geometry import Pose2D, enu_from_latlon, goal_polar, planar_to_matrix4, transform_points3
 from semnav.messages import GpsFix, GpsGoal, Odometry, PointCloud
-from semnav.selection.elevation import build_elevation_map
+from semnav.selection.elevation import build_elevation_map, carry_forward
 
 BASE_FRAMES = ("base", "base_link", "base_footprint")
 
@@ -127,12 +127,20 @@ class ObservationTask(Task):
             # The full newest scan (not the voxelised network input), moved to the current pose.
             pts, cpose, _ = raw
             pts = transform_points3(pts, planar_to_matrix4(cpose.relative_to(pose)))
-            emap = build_elevation_map(pts, self.cfg.elevation, self.cfg.robot.height_m)
+            ecfg = self.cfg.elevation
+            emap = build_elevation_map(pts, ecfg, self.cfg.robot.height_m)
+            scan_known = emap.known
+            seen = np.where(scan_known, np.float32(now), np.float32(-np.inf)).astype(np.float32)
+            if prev is not None and prev.seen_s is not None and ecfg.fill_s > 0:
+                rel = pose.relative_to(prev.pose)
+                emap, seen = carry_forward(
+                    emap, seen, prev.map, prev.seen_s, (rel.x_m, rel.y_m, rel.yaw_rad), now, ecfg.fill_s
+                )
             x0, y0 = emap.origin_m
             omap = obstacle_map_from_heights(emap.height_m, x0, y0, emap.resolution_m, pose)
             prev_om = prev.obstacles if prev is not None else None
-            omap = remember_obstacles(omap, emap.known, prev_om, now, self.cfg.elevation.memory_s)
-            elev = ElevationState(emap, omap, pose, now)
+            omap = remember_obstacles(omap, scan_known, prev_om, now, ecfg.memory_s)
+            elev = ElevationState(emap, omap, pose, now, seen)
         return obs, elev
 
     def _states(self, pose: Pose2D, history: list[tuple[float, Pose2D, float]]) -> np.ndarray:

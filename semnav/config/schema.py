@@ -144,6 +144,9 @@ class ElevationConfig(Section):
     # (moved with odometry): the LiDAR's near blind ring (~2.8 m for an OS1-64 at 0.85 m) would
     # otherwise forget an obstacle just as the robot reaches it. 0 = single-scan obstacles.
     memory_s: float = Field(3.0, ge=0)
+    # Cells the newest scan leaves unknown take the heights earlier scans saw there, moved with
+    # odometry, for this long [s] (semnav.selection.elevation.carry_forward). 0 = newest scan only.
+    fill_s: float = Field(2.0, ge=0)
 
 
 class UnknownPolicy(Section):

@@ -9,7 +9,7 @@ under) are dropped before the max, so they never become obstacles.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -150,3 +150,56 @@ def build_elevation_map(points_base: ArrayLike, cfg: ElevationConfig, robot_heig
         n_outside=int((finite & ~inside).sum()),
         canopy_cut_m=float(canopy_cut),
     )
+
+
+def carry_forward(
+    new: ElevationMap,
+    new_seen_s: NDArray[np.float32],
+    prev: ElevationMap,
+    prev_seen_s: NDArray[np.float32],
+    new_in_prev: tuple[float, float, float],
+    now_s: float,
+    max_age_s: float,
+) -> tuple[ElevationMap, NDArray[np.float32]]:
+    """Fill the cells the newest scan left unknown from the previous (already filled) map.
+
+    A spinning LiDAR mounted at 0.85 m sees no ground within ~2.8 m (its near blind ring), so a
+    single scan shows an obstacle's face with nothing around it: no step to the ground for the
+    local planner's obstacle test, and a slope measured from the robot's own footprint over the
+    whole gap for Eq. (filtro-col). The ring was seen by earlier scans; their heights are moved
+    into the current base frame with odometry (nearest cell) and kept while younger than
+    `max_age_s`. Cells the newest scan sees always take its heights. Heights are in each scan's
+    own base frame: 2-D odometry has no z, so on a changing slope a carried cell is off by the
+    height change over the distance driven since (small for max_age_s of ~2 s).
+
+    new_in_prev: the new base pose (x, y, yaw) in the previous base frame. Both maps must share
+    the grid geometry. Returns the filled map and the per-cell time each height was seen [s]
+    (-inf = never).
+    """
+    import cv2
+
+    if new.shape != prev.shape or new.origin_m != prev.origin_m or new.resolution_m != prev.resolution_m:
+        raise ValueError("carry_forward: the two elevation maps must share their grid geometry")
+    tx, ty, yaw = new_in_prev
+    c, s = float(np.cos(yaw)), float(np.sin(yaw))
+    r = new.resolution_m
+    x0, y0 = new.origin_m
+    # cell (i, j) of the new grid -> (i', j') of the previous one; cv2 wants (col, row) = (j, i).
+    ci = (c * (x0 + 0.5 * r) - s * (y0 + 0.5 * r) + tx - x0) / r - 0.5
+    cj = (s * (x0 + 0.5 * r) + c * (y0 + 0.5 * r) + ty - y0) / r - 0.5
+    m = np.array([[c, s, cj], [-s, c, ci]], np.float64)
+    n_x, n_y = new.shape
+    old = np.stack([prev.height_m, prev_seen_s], axis=-1).astype(np.float32)  # (n_x, n_y, 2)
+    moved = cv2.warpAffine(
+        old,
+        m,
+        (n_y, n_x),
+        flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=(np.nan, -np.inf),
+    )
+    h_old, t_old = moved[..., 0], moved[..., 1]
+    take = np.isnan(new.height_m) & ~np.isnan(h_old) & (t_old >= now_s - max_age_s)
+    height = np.where(take, h_old, new.height_m).astype(np.float32)
+    seen = np.where(take, t_old, new_seen_s).astype(np.float32)
+    return replace(new, height_m=height), seen

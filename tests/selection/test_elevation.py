@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from semnav.config.schema import ElevationConfig
-from semnav.selection.elevation import build_elevation_map, grid_shape, to_base_frame
+from semnav.selection.elevation import build_elevation_map, carry_forward, grid_shape, to_base_frame
 
 from .scenes import box_cloud, ground_cloud
 
@@ -73,3 +73,40 @@ def test_to_base_frame_keeps_extra_columns() -> None:
     np.testing.assert_allclose(out, [[1.1, 2.0, 0.0, 7.0]], atol=1e-6)
     with pytest.raises(ValueError, match=r"T_base_sensor: expected shape \(4, 4\), got \(3, 3\)"):
         to_base_frame(np.zeros((1, 3)), np.eye(3))
+
+
+def _seen(emap, t: float) -> np.ndarray:
+    return np.where(emap.known, np.float32(t), np.float32(-np.inf)).astype(np.float32)
+
+
+def test_carry_forward_moves_earlier_heights_with_the_robot() -> None:
+    """A box seen 1 s ago at x = 4 m is 1 m closer after driving 1 m, where the new scan sees nothing."""
+    cfg = ElevationConfig()
+    old = build_elevation_map(box_cloud((3.8, 4.2), (-0.2, 0.2), 0.5), cfg, 0.8)
+    new = build_elevation_map(np.zeros((0, 4), np.float32), cfg, 0.8)
+    filled, seen = carry_forward(new, _seen(new, 1.0), old, _seen(old, 0.0), (1.0, 0.0, 0.0), 1.0, 2.0)
+    (i, j, _) = filled.cells(np.array([[3.0, 0.0], [4.0, 0.0]]))
+    assert np.isclose(filled.height_m[i[0], j[0]], 0.5, atol=0.05)  # now 1 m closer
+    assert np.isnan(filled.height_m[i[1], j[1]])  # nothing left where it was
+    assert seen[i[0], j[0]] == 0.0  # keeps the time it was seen
+    # too old: not carried
+    stale, _ = carry_forward(new, _seen(new, 5.0), old, _seen(old, 0.0), (1.0, 0.0, 0.0), 5.0, 2.0)
+    assert not stale.known.any()
+
+
+def test_carry_forward_never_overrides_the_newest_scan_and_turns_with_the_robot() -> None:
+    cfg = ElevationConfig()
+    old = build_elevation_map(box_cloud((3.8, 4.2), (-0.2, 0.2), 0.5), cfg, 0.8)
+    # the robot turned +90 deg in place: the box, ahead before, is now on its right (y = -4 m)
+    new = build_elevation_map(box_cloud((-0.2, 0.2), (-4.2, -3.8), 0.2), cfg, 0.8)
+    filled, _ = carry_forward(new, _seen(new, 1.0), old, _seen(old, 0.5), (0.0, 0.0, np.pi / 2), 1.0, 2.0)
+    (i, j, _) = filled.cells(np.array([[0.0, -4.0]]))
+    assert np.isclose(filled.height_m[i[0], j[0]], 0.2, atol=0.05)  # the new scan's height wins
+    only_old = build_elevation_map(np.zeros((0, 4), np.float32), cfg, 0.8)
+    turned, _ = carry_forward(
+        only_old, _seen(only_old, 1.0), old, _seen(old, 0.5), (0.0, 0.0, np.pi / 2), 1.0, 2.0
+    )
+    assert np.isclose(turned.height_m[i[0], j[0]], 0.5, atol=0.05)
+    with pytest.raises(ValueError, match="grid geometry"):
+        small = build_elevation_map(np.zeros((0, 4), np.float32), ElevationConfig(length_m=10.0), 0.8)
+        carry_forward(small, _seen(small, 1.0), old, _seen(old, 0.5), (0.0, 0.0, 0.0), 1.0, 2.0)
