@@ -118,7 +118,7 @@ class NavaeGenerator:
         device: str = "cpu",
     ) -> None:
         self.device = resolve_device(device)
-        self.pointnet = pointnet.to(self.device).eval()
+        self.pointnet = pointnet.to(self.device).eval().fused_for_inference()  # BatchNorm folded
         self.navae = navae.to(self.device).eval()
         self.settings = settings
         self.cfg: NavaeConfig = navae.cfg

@@ -55,6 +55,34 @@ def _mlp(dims: list[int]) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def fold_batchnorm(mlp: nn.Sequential) -> nn.Sequential:
+    """The same per-point MLP in eval mode with each BatchNorm folded into the Linear before it.
+
+    BN(Wx + b) = s (Wx + b - mu) + beta with s = gamma / sqrt(var + eps), i.e. a Linear with
+    weights s W and bias s (b - mu) + beta: one pass over the points instead of two per layer.
+    Only valid for inference (running statistics).
+    """
+    layers: list[nn.Module] = []
+    mods = list(mlp)
+    i = 0
+    while i < len(mods):
+        m = mods[i]
+        if isinstance(m, nn.Linear) and i + 1 < len(mods) and isinstance(mods[i + 1], nn.BatchNorm1d):
+            bn = mods[i + 1]
+            assert bn.running_mean is not None and bn.running_var is not None
+            scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)  # (C_out,)
+            fused = nn.Linear(m.in_features, m.out_features)
+            with torch.no_grad():
+                fused.weight.copy_(m.weight * scale[:, None])
+                fused.bias.copy_((m.bias - bn.running_mean) * scale + bn.bias)
+            layers.append(fused)
+            i += 2
+        else:
+            layers.append(m)
+            i += 1
+    return nn.Sequential(*layers).eval()
+
+
 @dataclass
 class PointNetOutput:
     logits: torch.Tensor  # (B, N, 2): [traversable, non-traversable]
@@ -76,6 +104,15 @@ class PointNet(nn.Module):
         self.head_local = nn.Linear(cfg.local_dims[-1], cfg.head_dim)
         self.head_global = nn.Linear(cfg.global_dim, cfg.head_dim, bias=False)
         self.head_out = nn.Linear(cfg.head_dim, 2)
+
+    def fused_for_inference(self) -> PointNet:
+        """A copy in eval mode with the BatchNorms folded into their Linears (same outputs)."""
+        import copy
+
+        fused = copy.deepcopy(self).eval()
+        fused.local_mlp = fold_batchnorm(fused.local_mlp)
+        fused.global_mlp = fold_batchnorm(fused.global_mlp)
+        return fused
 
     def normalise(self, points: torch.Tensor) -> torch.Tensor:
         """(B, N, 4) raw (x, y, z, intensity) -> network input; intensity is taken as given."""

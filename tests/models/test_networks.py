@@ -114,3 +114,21 @@ def test_decoder_spread_is_bounded(tiny_cfg: NavaeConfig) -> None:
     std_mps = torch.exp(dec.log_sigma_v) * tiny_cfg.max_speed_mps
     assert float(std_mps.max()) <= tiny_cfg.velocity_std_max_mps * (1 + 1e-5)
     assert float(std_mps.min()) > 0.0
+
+
+def test_folded_batchnorm_gives_the_same_outputs(tiny_cfg: NavaeConfig) -> None:
+    """PointNet.fused_for_inference folds each BatchNorm into its Linear: same logits and features."""
+    pn = PointNet(tiny_cfg.pointnet)
+    pn.train()
+    with torch.no_grad():  # non-trivial running statistics
+        for _ in range(3):
+            pn(torch.randn(2, 64, 4) * 5)
+    pn.eval()
+    fused = pn.fused_for_inference()
+    assert not any(isinstance(m, torch.nn.BatchNorm1d) for m in fused.modules())
+    pts = torch.randn(3, 50, 4) * 5
+    valid = torch.rand(3, 50) > 0.2
+    with torch.no_grad():
+        a, b = pn(pts, valid), fused(pts, valid)
+    assert torch.allclose(a.logits, b.logits, atol=1e-4)
+    assert torch.allclose(a.global_feature, b.global_feature, atol=1e-4)
