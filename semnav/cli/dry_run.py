@@ -49,9 +49,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--generator",
         choices=("arcs", "navae"),
-        default="arcs",
-        help="candidate source (default arcs: the shipped NaVAE checkpoint does not drive yet, "
-        "see docs/MODEL_CARD.md; navae uses generator.checkpoint)",
+        default=None,
+        help="candidate source (default: generator.kind, i.e. NaVAE from generator.checkpoint; "
+        "arcs: the fixed arc fan, no weights needed)",
     )
     p.add_argument("--record", metavar="FILE.mcap", default=None, help="record the run (runtime side)")
     p.add_argument(
@@ -181,7 +181,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.segmenter is not None:
         args.sets = [*(getattr(args, "sets", None) or []), f"segmentation.backend={args.segmenter}"]
     # The generator comes first so that an explicit --set generator.kind=... still wins.
-    args.sets = [f"generator.kind={args.generator}", *(getattr(args, "sets", None) or [])]
+    if args.generator is not None:
+        args.sets = [f"generator.kind={args.generator}", *(getattr(args, "sets", None) or [])]
     cfg = config_from_args(args)
     configure_logging(LoggingConfig(level="info" if args.verbose else "warning", format=cfg.logging.format))
     print(
@@ -191,11 +192,7 @@ def _run(args: argparse.Namespace) -> int:
         flush=True,
     )
     if cfg.generator.kind == "arcs":
-        print(
-            "  candidates: the fixed arc fan, not NaVAE: the shipped checkpoint is under-trained and "
-            "its candidates fail the 0.5 m/s^2 filter (docs/MODEL_CARD.md); --generator navae runs it",
-            flush=True,
-        )
+        print("  candidates: the fixed arc fan, not NaVAE (--generator arcs)", flush=True)
     rt_args = argparse.Namespace(
         listen=None, connect=None, record=args.record, seed=0, config=getattr(args, "config", None)
     )

@@ -90,7 +90,7 @@ def test_clipseg_without_weights_is_one_clear_error(tmp_path: Path):
 
 @pytest.mark.slow
 def test_default_dry_run(tmp_path: Path):
-    """`semnav dry-run` with no arguments (the main job): the default scene, the arc fan."""
+    """`semnav dry-run` with no arguments (the main job): the default scene, the shipped NaVAE."""
     cfg = load_config(None, [])
     p = _dry_run("--json", str(tmp_path / "summary.json"))
     out, err = p.communicate(timeout=600)
