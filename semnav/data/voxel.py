@@ -39,19 +39,29 @@ def voxel_indices(
     valid = np.flatnonzero(ok)
     if valid.size == 0:
         return np.full(n_points, -1, dtype=np.int64), 0
+    every = valid.size == points.shape[0]  # the usual case: no row dropped, no gather needed
     q = []
     for c in range(3):
-        qc = np.floor(points[valid, c] / voxel_m).astype(np.int64)
+        qc = np.floor((points[:, c] if every else points[valid, c]) / voxel_m).astype(np.int64)
         qc -= qc.min()
         q.append(qc)
     dims = [int(qc.max()) + 1 for qc in q]
     keys = (q[0] * dims[1] + q[1]) * dims[2] + q[2]
     # Random representative per voxel: sort by (voxel, random tie-break), keep each run's first.
-    if dims[0] * dims[1] * dims[2] < (1 << 42):  # one int64 sort on (voxel key, 20-bit random tie)
-        order = np.argsort((keys << 20) | rng.integers(0, 1 << 20, keys.size))
+    n = keys.size
+    key_bits = (dims[0] * dims[1] * dims[2] - 1).bit_length()
+    idx_bits = max(1, (n - 1).bit_length())
+    if key_bits + 20 + idx_bits <= 63:
+        # One value sort of (voxel key, 20-bit random tie, row) packed in an int64: numpy's
+        # vectorised np.sort is ~5x faster than argsort on the same keys, and the row comes back
+        # from the low bits.
+        packed = (keys << (20 + idx_bits)) | (rng.integers(0, 1 << 20, n) << idx_bits) | np.arange(n)
+        packed.sort()
+        ks = packed >> (20 + idx_bits)
+        order = packed & ((1 << idx_bits) - 1)
     else:
-        order = np.lexsort((rng.random(keys.size), keys))
-    ks = keys[order]
+        order = np.lexsort((rng.random(n), keys))
+        ks = keys[order]
     first = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
     reps = valid[order[first]]  # (V,) one point index per voxel
     n_vox = int(reps.size)
