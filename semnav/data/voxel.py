@@ -40,13 +40,15 @@ def voxel_indices(
     if valid.size == 0:
         return np.full(n_points, -1, dtype=np.int64), 0
     every = valid.size == points.shape[0]  # the usual case: no row dropped, no gather needed
-    q = []
+    q, dims = [], []
     for c in range(3):
-        qc = np.floor((points[:, c] if every else points[valid, c]) / voxel_m).astype(np.int64)
-        qc -= qc.min()
-        q.append(qc)
-    dims = [int(qc.max()) + 1 for qc in q]
-    keys = (q[0] * dims[1] + q[1]) * dims[2] + q[2]
+        fc = np.floor((points[:, c] if every else points[valid, c]) / voxel_m)
+        lo = fc.min()
+        span = int(fc.max() - lo) + 1
+        # int32 cell indices (cheaper passes) unless a wild cloud spans more cells than that holds
+        q.append((fc - lo).astype(np.int32 if span < (1 << 30) else np.int64))
+        dims.append(span)
+    keys = (q[0].astype(np.int64) * dims[1] + q[1]) * dims[2] + q[2]
     # Random representative per voxel: sort by (voxel, random tie-break), keep each run's first.
     n = keys.size
     key_bits = (dims[0] * dims[1] * dims[2] - 1).bit_length()
