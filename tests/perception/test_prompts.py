@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 import threading
 
 import numpy as np
@@ -158,10 +159,20 @@ def test_concurrent_reader_never_sees_a_half_updated_set() -> None:
     threads = [threading.Thread(target=reader) for _ in range(2)]
     for t in threads:
         t.start()
-    for i in range(2000):
-        assert bank.update(set_b if i % 2 == 0 else set_a).accepted
-        if i % 7 == 0:
-            assert not bank.update([("dup", 1.0), ("dup", 1.0)]).accepted
+    i = 0
+    # Swap until the readers have seen both sets many times (at least 2000 swaps), with a short
+    # GIL switch interval so that the readers run between swaps on any machine.
+    old_interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-5)
+    try:
+        while i < 2000 or min(seen.values()) < 100:
+            assert bank.update(set_b if i % 2 == 0 else set_a).accepted
+            if i % 7 == 0:
+                assert not bank.update([("dup", 1.0), ("dup", 1.0)]).accepted
+            i += 1
+            assert i < 200_000, f"readers never saw both sets: {seen}"
+    finally:
+        sys.setswitchinterval(old_interval)
     stop.set()
     for t in threads:
         t.join()
