@@ -14,8 +14,11 @@ The decoder is "perception-constrained": besides the global h_map, each step rea
 and the CNN feature map bilinearly at the current position, so the velocity it proposes next knows
 what lies under the trajectory. It feeds back its mean velocity; the likelihood of a ground-truth
 path is the one of the integrated Gaussian (position mean = sum of mean velocities x dt, position
-variance = sum of velocity variances x dt^2, as in Trajectron++). At inference, velocities are
-sampled from the per-step Gaussians and integrated.
+variance = sum of velocity variances x dt^2, as in Trajectron++). The velocity std is bounded by
+`velocity_std_max_mps`, so that one sample cannot cover several futures by widening. At inference
+the candidates integrate the mean velocities of K prior samples z (diversity from z); optional
+per-step noise (`velocity_noise` > 0) samples the Gaussians instead, which breaks the acceleration
+filter because it is independent from step to step (docs/MODEL_CARD.md).
 
 The GRU input projection W [z; h_x; h_map; step inputs] is split into the part that is constant over
 the sequence (computed once, and once per context for h_x and h_map) and the small per-step part.
