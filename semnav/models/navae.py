@@ -301,7 +301,7 @@ class NaVAE(nn.Module):
 
     # ------------------------------------------------------------------ sampling
     def sample_trajectories(
-        self, ctx: Context, k: int, generator: torch.Generator | None = None, velocity_noise: float = 1.0
+        self, ctx: Context, k: int, generator: torch.Generator | None = None, velocity_noise: float = 0.0
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Draw K prior samples per context in one batch.
 

@@ -131,7 +131,7 @@ def generation_metrics(
     seed: int,
     device: torch.device,
     batch: int = 64,
-    velocity_noise: float = 1.0,
+    velocity_noise: float = 0.0,
 ) -> dict[str, float]:
     """min-ADE, min-FDE, coverage (1 m FDE) and NTR of K prior samples per sample."""
     gen = torch.Generator(device=device)
