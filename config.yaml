@@ -175,7 +175,7 @@ training:
   weight_decay: 0.0001
   lr_decay: 0.9
   lr_decay_every_epochs: 10
-  epochs: 20                    # NaVAE epochs of the shipped recipe (docs/MODEL_CARD.md)
+  epochs: 40                    # NaVAE epochs of the shipped recipe (docs/MODEL_CARD.md)
   batch_size: 32
   seed: 0
   loss: lme

@@ -329,7 +329,7 @@ class TrainingConfig(Section):
     weight_decay: float = Field(1e-4, ge=0)
     lr_decay: float = Field(0.9, gt=0, le=1)  # exponential decay factor...
     lr_decay_every_epochs: int = Field(10, gt=0)  # ...applied every this many epochs
-    epochs: int = Field(20, gt=0)  # NaVAE epochs of the shipped recipe (docs/MODEL_CARD.md)
+    epochs: int = Field(40, gt=0)  # NaVAE epochs of the shipped recipe (docs/MODEL_CARD.md)
     batch_size: int = Field(32, gt=0)
     seed: int = 0
     loss: Literal["lme", "musevae"] = "lme"  # musevae = the BaseL ablation

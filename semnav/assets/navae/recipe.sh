@@ -8,7 +8,7 @@ SEMNAV=${SEMNAV:-.venv/bin/semnav}
 DATA=${DATA:-data}
 OUT=${OUT:-runs/navae}
 SHIP=${SHIP:-1}              # 1: copy the best checkpoints into semnav/assets/navae/<variant>
-EPOCHS=${EPOCHS:-40}            # what shipped
+EPOCHS=${EPOCHS:-40}            # = training.epochs, what shipped
 PN_EPOCHS=${PN_EPOCHS:-6}       # = training.pointnet_epochs
 
 datagen() {  # profile worlds samples-per-world seed out
