@@ -4,9 +4,12 @@ Each new LiDAR cloud is moved into the base frame (lidar mount from config), vox
 points and kept with the odometry pose it was taken at; the last N_l are re-expressed in the
 current base frame at every step (NaVAE's LiDAR input, Sec. III-A.1). The elevation map is built
 from the full newest scan; the cells it leaves unknown (the LiDAR's near blind ring) keep the
-heights earlier scans saw there for `elevation.fill_s` (semnav.selection.elevation.carry_forward). The state history samples odometry every `model.history_dt_s`. The goal comes from a pose
-in the odometry frame or a GPS goal (local ENU around the current fix, odometry assumed
-ENU-aligned, as robot_localization's navsat_transform produces).
+heights earlier scans saw there for `elevation.fill_s` (semnav.selection.elevation.carry_forward),
+and the local planner's obstacle cells it cannot see stay for `elevation.memory_s`
+(semnav.control.obstacles.remember_obstacles). The state history samples odometry every
+`model.history_dt_s`. The goal comes from a pose in the odometry frame or a GPS goal (local ENU
+around the current fix, odometry assumed ENU-aligned, as robot_localization's navsat_transform
+produces).
 """
 
 from __future__ import annotations

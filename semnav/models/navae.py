@@ -106,6 +106,11 @@ class NavaeConfig:
         )
 
 
+def _gaussian_log_likelihood(err2: torch.Tensor, var: torch.Tensor) -> torch.Tensor:
+    """sum over the last two axes (waypoints, x/y) of log N(err; 0, var): (..., T, 2) -> (...)."""
+    return (-0.5 * (err2 / var + torch.log(2.0 * math.pi * var))).sum(dim=(-1, -2))
+
+
 @dataclass
 class Context:
     """Everything the decoder needs from one observation x (B contexts)."""
@@ -283,16 +288,13 @@ class NaVAE(nn.Module):
         future_m: (B, M, T, 2) [m]. Returns (B, M), summed over waypoints and axes.
         """
         var = self._position_variance(dec)  # (B, S, T, 2) [m^2]
-        err2 = (future_m - dec.positions_m) ** 2  # (B, M, T, 2)
-        ll = -0.5 * (err2 / var + torch.log(2.0 * math.pi * var))
-        return ll.sum(dim=(-1, -2))
+        return _gaussian_log_likelihood((future_m - dec.positions_m) ** 2, var)  # (B, M)
 
     def pairwise_log_likelihood(self, dec: DecoderOutput, future_m: torch.Tensor) -> torch.Tensor:
         """log p_psi(y_m | z_s, x) for every sample s and path m: (B, S, T, .), (B, M, T, 2) -> (B, S, M)."""
         var = self._position_variance(dec).unsqueeze(2)  # (B, S, 1, T, 2)
         err2 = (future_m.unsqueeze(1) - dec.positions_m.unsqueeze(2)) ** 2  # (B, S, M, T, 2)
-        ll = -0.5 * (err2 / var + torch.log(2.0 * math.pi * var))
-        return ll.sum(dim=(-1, -2))
+        return _gaussian_log_likelihood(err2, var)  # (B, S, M)
 
     def _position_variance(self, dec: DecoderOutput) -> torch.Tensor:
         """Integrated position variance: sum of velocity variances x dt^2, (B, S, T, 2) [m^2]."""

@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass, field
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torch.nn.utils.fusion import fuse_linear_bn_eval
 
 
 @dataclass(frozen=True)
@@ -56,30 +57,15 @@ def _mlp(dims: list[int]) -> nn.Sequential:
 
 
 def fold_batchnorm(mlp: nn.Sequential) -> nn.Sequential:
-    """The same per-point MLP in eval mode with each BatchNorm folded into the Linear before it.
-
-    BN(Wx + b) = s (Wx + b - mu) + beta with s = gamma / sqrt(var + eps), i.e. a Linear with
-    weights s W and bias s (b - mu) + beta: one pass over the points instead of two per layer.
-    Only valid for inference (running statistics).
-    """
+    """The same per-point MLP in eval mode with each BatchNorm folded into the Linear before it
+    (torch.nn.utils.fusion.fuse_linear_bn_eval): one pass over the points per layer instead of
+    two. Only valid for inference (running statistics)."""
     layers: list[nn.Module] = []
-    mods = list(mlp)
-    i = 0
-    while i < len(mods):
-        m = mods[i]
-        if isinstance(m, nn.Linear) and i + 1 < len(mods) and isinstance(mods[i + 1], nn.BatchNorm1d):
-            bn = mods[i + 1]
-            assert bn.running_mean is not None and bn.running_var is not None
-            scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)  # (C_out,)
-            fused = nn.Linear(m.in_features, m.out_features)
-            with torch.no_grad():
-                fused.weight.copy_(m.weight * scale[:, None])
-                fused.bias.copy_((m.bias - bn.running_mean) * scale + bn.bias)
-            layers.append(fused)
-            i += 2
+    for m in mlp:
+        if isinstance(m, nn.BatchNorm1d) and layers and isinstance(layers[-1], nn.Linear):
+            layers[-1] = fuse_linear_bn_eval(layers[-1], m)
         else:
             layers.append(m)
-            i += 1
     return nn.Sequential(*layers).eval()
 
 

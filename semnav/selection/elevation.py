@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
+import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -176,8 +177,6 @@ def carry_forward(
     the grid geometry. Returns the filled map and the per-cell time each height was seen [s]
     (-inf = never).
     """
-    import cv2
-
     if new.shape != prev.shape or new.origin_m != prev.origin_m or new.resolution_m != prev.resolution_m:
         raise ValueError("carry_forward: the two elevation maps must share their grid geometry")
     tx, ty, yaw = new_in_prev

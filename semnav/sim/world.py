@@ -120,7 +120,8 @@ class World:
 
         Vectorised over people, with each walkway's segments and arc lengths computed once per
         world, and the last answer kept: the physics step and the LiDAR ask for the same instant.
-        The arithmetic is the per-person loop's (`_people_at_loop`), so results are identical.
+        The arithmetic is a per-person loop's (tests/sim/test_world.py keeps it), so results are
+        identical.
         """
         if len(self.people) == 0:
             return np.zeros((0, 2), dtype=np.float32), np.zeros(0, dtype=np.float32)
@@ -132,30 +133,6 @@ class World:
         pos, heading = tab.at(t_s)
         tab.last = (t_s, pos, heading)
         return pos.copy(), heading.copy()
-
-    def _people_at_loop(self, t_s: float) -> tuple[F32, F32]:
-        """The reference per-person implementation of `people_at` (tests compare the two)."""
-        n = len(self.people)
-        pos = np.zeros((n, 2), dtype=np.float32)
-        heading = np.zeros(n, dtype=np.float32)
-        for k in range(n):
-            line = self.walkways[int(self.people.walkway[k])]
-            seg = np.diff(line, axis=0)
-            seg_len = np.hypot(seg[:, 0], seg[:, 1])
-            total = float(seg_len.sum())
-            if total <= 0:
-                pos[k] = line[0]
-                continue
-            s = (float(self.people.phase_m[k]) + float(self.people.speed_mps[k]) * t_s) % (2 * total)
-            forward = s <= total
-            s = s if forward else 2 * total - s
-            cum = np.concatenate([[0.0], np.cumsum(seg_len)])
-            m = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg_len) - 1))
-            f = (s - cum[m]) / max(seg_len[m], 1e-9)
-            pos[k] = line[m] + f * seg[m]
-            d = seg[m] if forward else -seg[m]
-            heading[k] = np.arctan2(d[1], d[0])
-        return pos, heading
 
     # ----------------------------------------------------------------------------------------------
     def save(self, path: str | Path) -> tuple[Path, Path]:

@@ -254,8 +254,7 @@ def train_navae(job: NavaeJob, info: DistInfo) -> dict[str, Any]:
                 job.val_samples,
                 job.seed,
                 job.device,
-                64,
-                job.val_velocity_noise,
+                velocity_noise=job.val_velocity_noise,
             )
         )
         return out

@@ -1,3 +1,5 @@
+import math
+
 import pytest
 import torch
 
@@ -104,16 +106,27 @@ def test_pairwise_likelihood_matches_per_pair(tiny_cfg: NavaeConfig) -> None:
 
 
 def test_decoder_spread_is_bounded(tiny_cfg: NavaeConfig) -> None:
-    """The velocity std never exceeds velocity_std_max_mps, however large the raw output."""
+    """The velocity std stays within [exp(LOG_SIGMA_MIN) v_max, velocity_std_max_mps] and reaches
+    the upper bound, however far the raw output goes either way."""
+    from semnav.models.navae import LOG_SIGMA_MIN
+
     m = NaVAE(tiny_cfg)
-    with torch.no_grad():
-        m.dec_out.bias[2:] = 50.0  # push the raw log-sigma outputs far up
-    with torch.no_grad():
-        ctx = m.encode_context(*_context_inputs(tiny_cfg, 2))
-        dec = m.decode(ctx, torch.randn(2, 5, tiny_cfg.latent_dim))
-    std_mps = torch.exp(dec.log_sigma_v) * tiny_cfg.max_speed_mps
-    assert float(std_mps.max()) <= tiny_cfg.velocity_std_max_mps * (1 + 1e-5)
-    assert float(std_mps.min()) > 0.0
+    ctx_in = _context_inputs(tiny_cfg, 2)
+    z = torch.randn(2, 5, tiny_cfg.latent_dim)
+
+    def std_for(raw_bias: float) -> torch.Tensor:
+        with torch.no_grad():
+            m.dec_out.bias[2:] = raw_bias
+            dec = m.decode(m.encode_context(*ctx_in), z)
+        return torch.exp(dec.log_sigma_v) * tiny_cfg.max_speed_mps  # (B, S, T, 2) [m/s]
+
+    wide = std_for(-50.0)  # softplus -> 0: the widest the decoder can go
+    cap = tiny_cfg.velocity_std_max_mps
+    assert float(wide.max()) <= cap * (1 + 1e-5)
+    assert float(wide.min()) >= cap * 0.99
+    narrow = std_for(50.0)  # the other way: held at the lower clamp
+    floor = math.exp(LOG_SIGMA_MIN) * tiny_cfg.max_speed_mps
+    assert torch.allclose(narrow, torch.full_like(narrow, floor), rtol=1e-5)
 
 
 def test_folded_batchnorm_gives_the_same_outputs(tiny_cfg: NavaeConfig) -> None:

@@ -85,10 +85,35 @@ def test_people_move_deterministically(world: World) -> None:
     np.testing.assert_array_equal(world.people_at(3.0)[0], world.people_at(3.0)[0])
 
 
+def people_at_loop(world: World, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The reference per-person implementation of `World.people_at`."""
+    n = len(world.people)
+    pos = np.zeros((n, 2), dtype=np.float32)
+    heading = np.zeros(n, dtype=np.float32)
+    for k in range(n):
+        line = world.walkways[int(world.people.walkway[k])]
+        seg = np.diff(line, axis=0)
+        seg_len = np.hypot(seg[:, 0], seg[:, 1])
+        total = float(seg_len.sum())
+        if total <= 0:
+            pos[k] = line[0]
+            continue
+        s = (float(world.people.phase_m[k]) + float(world.people.speed_mps[k]) * t_s) % (2 * total)
+        forward = s <= total
+        s = s if forward else 2 * total - s
+        cum = np.concatenate([[0.0], np.cumsum(seg_len)])
+        m = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg_len) - 1))
+        f = (s - cum[m]) / max(seg_len[m], 1e-9)
+        pos[k] = line[m] + f * seg[m]
+        d = seg[m] if forward else -seg[m]
+        heading[k] = np.arctan2(d[1], d[0])
+    return pos, heading
+
+
 def test_people_at_matches_the_per_person_loop(world: World) -> None:
     assert len(world.people) > 0
     for t in (0.0, 0.37, 12.5, 333.3, 1e4 + 0.01):
-        for got, want in zip(world.people_at(t), world._people_at_loop(t), strict=True):
+        for got, want in zip(world.people_at(t), people_at_loop(world, t), strict=True):
             np.testing.assert_array_equal(got, want)
 
 
@@ -102,7 +127,7 @@ def test_people_at_on_a_zero_length_walkway_and_a_replaced_crowd() -> None:
         People(np.array([0, 1, 1]), np.array([1.0, 1.0, 0.5], np.float32), np.array([0, 2.0, 9.0], np.float32)),
     )  # fmt: skip
     for t in (0.0, 1.0, 4.5, 7.25):
-        for got, want in zip(w.people_at(t), w._people_at_loop(t), strict=True):
+        for got, want in zip(w.people_at(t), people_at_loop(w, t), strict=True):
             np.testing.assert_array_equal(got, want)
     np.testing.assert_array_equal(w.people_at(0.0)[0][0], [1.0, 1.0])  # stays on its point
     w.people = People(np.array([1]), np.array([1.0], np.float32), np.array([1.0], np.float32))
