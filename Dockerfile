@@ -23,7 +23,8 @@ ENV PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
     HF_HOME=/var/cache/semnav/huggingface \
-    HF_HUB_OFFLINE=1
+    HF_HUB_OFFLINE=1 \
+    NUMBA_CACHE_DIR=/var/cache/semnav/numba
 
 # A CUDA base has no Python: install the distribution's (>= 3.11). The slim base already has one.
 # Versions are left to the base image's distribution release (they differ between the two bases).
@@ -39,7 +40,7 @@ RUN if ! command -v python3 >/dev/null 2>&1 || ! python3 -c "import venv, ensure
 RUN groupadd --system --gid 10001 semnav \
     && useradd --system --uid 10001 --gid semnav --home-dir /var/lib/semnav --create-home \
         --shell /usr/sbin/nologin semnav \
-    && mkdir -p /var/lib/semnav/recordings /var/cache/semnav/huggingface \
+    && mkdir -p /var/lib/semnav/recordings /var/cache/semnav/huggingface /var/cache/semnav/numba \
     && chown -R semnav:semnav /var/lib/semnav /var/cache/semnav
 
 # torch first, in its own layer: the largest download, and it changes least.

@@ -127,7 +127,11 @@ class RuntimeApp:
 
     # ---- set-up --------------------------------------------------------------------------------
     def build(self) -> RuntimeApp:
-        """Load the segmenter and the candidate source (raises with a clear message if missing)."""
+        """Load the segmenter and the candidate source (raises with a clear message if missing),
+        and compile the numba kernels (semnav.jit) so that the first planning cycle runs at speed."""
+        from semnav.jit import warm_up
+
+        warm_up()
         if self.segmenter is None:
             self.segmenter = build_segmenter(self.cfg.segmentation, ClassTable(self.cfg.sim))
         if self.source is None:

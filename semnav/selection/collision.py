@@ -21,10 +21,9 @@ How this module applies the equation
   atan(h / slope_baseline_m) > theta_max (h > 0.42 m at 25 deg). Behind the robot's start the
   ground is taken at z = 0 (the base frame's ground plane), and the robot's own footprint at the
   start counts as ground (the LiDAR does not see under the robot; any return there is the robot).
-* **Off-map tails.** With the ``free`` policy a path is sampled only up to the end of its last
-  segment that can touch the map (one whose two ends are not beyond the same edge): the rest is
-  unknown and can never collide. This skips the ~25% of samples past the map's far edge on 2 m/s
-  paths; a path that leaves the map and comes back is still sampled through its return.
+* **One pass per path.** `_filter_kernel` (numba, semnav.jit) walks each path sample by sample:
+  position, footprint max, slope test, with no (samples x K) temporaries; 200 paths x 12 waypoints
+  take ~0.3 ms. Samples off the map are unknown.
 * **Unknown footprints** follow ``CollisionConfig.unknown``: ``free`` skips them and measures the
   next slope from the last known point, over the true distance; ``blocked`` makes them collide;
   ``blocked_beyond`` makes them collide only farther than ``range_m`` from the robot. Points off the
@@ -41,6 +40,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from semnav.jit import njit
 from semnav.selection.elevation import ElevationMap
 
 if TYPE_CHECKING:
@@ -95,53 +95,74 @@ def _check_trajectories(trajs_xy: ArrayLike) -> NDArray[np.float64]:
     return t[:, :, :2]
 
 
-def _gather(
-    img: NDArray[np.float32], rows: NDArray[np.float32], cols: NDArray[np.float32]
-) -> NDArray[np.float32]:
-    """``img[rows, cols]`` for integer-valued float32 index arrays, NaN where off the image.
-
-    cv2.remap with nearest interpolation is a 3-5x faster gather than numpy fancy indexing here;
-    the indices are whole numbers, so its rounding never applies. ``img`` may have up to 4 channels.
-    """
-    return cv2.remap(img, cols, rows, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+_FREE, _BLOCKED, _BLOCKED_BEYOND = 0, 1, 2  # `CollisionConfig.unknown.mode`, as the kernel's int
 
 
-def _cummax_rows(a: NDArray[np.int32]) -> NDArray[np.int32]:
-    """Running max down axis 0 (a[i] = max(a[0..i])), as a doubling scan with two buffers.
-
-    About 2x faster than np.maximum.accumulate(axis=0) on (S, K) arrays of this size.
-    """
-    a = a.copy()
-    b = np.empty_like(a)
-    k = 1
-    while k < a.shape[0]:
-        np.maximum(a[k:], a[:-k], out=b[k:])
-        b[:k] = a[:k]
-        a, b = b, a
-        k *= 2
-    return a
-
-
-def _sampled_length(
-    pts: NDArray[np.float64], cum: NDArray[np.float64], fmap: FootprintMap, cfg: CollisionConfig
-) -> float:
-    """Arc length [m] that must be sampled: every path's length, except that with the ``free`` policy a
-    path ends at its last segment that can touch the map (a segment whose two ends lie beyond the
-    same edge of the map cannot)."""
-    if cfg.unknown.mode != "free":
-        return float("inf")
-    x0, y0 = fmap.origin_m
-    n_x, n_y = fmap.z_max_m.shape
-    x1, y1 = x0 + n_x * fmap.resolution_m, y0 + n_y * fmap.resolution_m
-    x, y = pts[..., 0], pts[..., 1]  # (K, T+1)
-    # Cohen-Sutherland out-codes: a segment whose two ends share a bit lies beyond that edge.
-    code = (x < x0).view(np.uint8) | ((x >= x1).view(np.uint8) << 1)
-    code |= ((y < y0).view(np.uint8) << 2) | ((y >= y1).view(np.uint8) << 3)  # (K, T+1)
-    off = (code[:, :-1] & code[:, 1:]) != 0  # (K, T) segment cannot touch the map
-    T = off.shape[1]
-    touching = ~off
-    last = np.where(touching.any(axis=1), T - 1 - np.argmax(touching[:, ::-1], axis=1), -1)  # (K,)
-    return float(cum[np.arange(len(last)), last + 1].max())
+@njit
+def _filter_kernel(
+    pts: NDArray[np.float64],  # (K, T+1, 2) the start, then the T waypoints [m] (finite)
+    cum: NDArray[np.float64],  # (K, T+1) arc length at each path point [m]
+    length: NDArray[np.float64],  # (K,) arc length sampled [m]
+    z_max: NDArray[np.float32],  # (n_x, n_y) footprint max; NaN = unknown
+    x0: float,
+    y0: float,
+    res: float,
+    step: float,
+    m: int,
+    tan_max: float,
+    mode: int,
+    range2: float,
+    s_first: NDArray[np.float64],  # out (K,) arc length of the first steep sample [m]; inf = none
+    max_tan: NDArray[np.float64],  # out (K,) steepest tan(theta) measured; NaN = none known
+) -> None:
+    """One pass along each path, sample by sample (see the module notes); no per-sample arrays."""
+    K, T1, _ = pts.shape
+    n_x, n_y = z_max.shape
+    inv_res = 1.0 / res
+    n_max = int(np.floor(length.max() / step + 1e-9)) + 1
+    z = np.empty(n_max)  # z of each sample; NaN = unknown
+    last = np.empty(n_max, np.int64)  # last known sample at or before each
+    for k in range(K):
+        s_first[k] = np.inf
+        max_tan[k] = np.nan
+        n = int(np.floor(length[k] / step + 1e-9)) + 1
+        j = 0  # segment holding the sample: from point j to point j + 1
+        # the first sample past point j + 1 is ceil(cum / step - 1e-9)
+        nxt = np.ceil(cum[k, 1] / step - 1e-9) if T1 > 2 else np.inf
+        for i in range(n):
+            s = min(i * step, length[k])
+            while i >= nxt:
+                j += 1
+                nxt = np.ceil(cum[k, j + 1] / step - 1e-9) if j + 2 < T1 else np.inf
+            seg_len = cum[k, j + 1] - cum[k, j]
+            t = (s - cum[k, j]) / seg_len if seg_len > 0 else 0.0
+            x = pts[k, j, 0] + t * (pts[k, j + 1, 0] - pts[k, j, 0])
+            y = pts[k, j, 1] + t * (pts[k, j + 1, 1] - pts[k, j, 1])
+            if i == 0:
+                zi = 0.0  # the robot's own footprint is the ground it stands on
+            else:
+                r = np.floor((x - x0) * inv_res)
+                c = np.floor((y - y0) * inv_res)
+                zi = z_max[int(r), int(c)] if 0 <= r < n_x and 0 <= c < n_y else np.nan
+            z[i] = zi
+            known = not np.isnan(zi)
+            last[i] = i if known or i == 0 else last[i - 1]
+            if known:
+                # Reference: the last known sample at or before i - m, or the ground behind the start.
+                ref = i - m
+                if ref < 0:
+                    z_ref, d = 0.0, m * step
+                else:
+                    ref = last[ref]
+                    z_ref, d = z[ref], (i - ref) * step
+                rise = zi - z_ref
+                if i > 0 and not rise / d <= max_tan[k]:  # fmax: NaN never wins
+                    max_tan[k] = rise / d
+                steep = rise > tan_max * d
+            else:
+                steep = mode == _BLOCKED or (mode == _BLOCKED_BEYOND and x * x + y * y > range2)
+            if steep and s_first[k] == np.inf:
+                s_first[k] = s
 
 
 def collision_filter(
@@ -169,101 +190,49 @@ def collision_filter(
         empty = np.zeros(0)
         return CollisionResult(empty.astype(bool), empty.astype(np.int64), empty, step, m * step, 0)
 
-    # --- path geometry per segment, (K, T) ------------------------------------------------------------
+    # --- path geometry, (K, T+1) ------------------------------------------------------------------
     bad_wp = ~np.isfinite(w[..., 0] + w[..., 1])  # (K, T); the sum is finite iff both are
     if bad_wp.any():
         w = np.where(bad_wp[:, :, None], 0.0, w)
     pts = np.concatenate([np.broadcast_to(np.asarray(start_xy, float), (K, 1, 2)), w], axis=1)  # (K, T+1, 2)
     seg = np.diff(pts, axis=1)  # (K, T, 2)
-    seg_len = np.hypot(seg[..., 0], seg[..., 1])  # (K, T)
     cum = np.zeros((K, T + 1))
-    np.cumsum(seg_len, axis=1, out=cum[:, 1:])  # (K, T+1) arc length at each path point [m]
+    np.cumsum(np.hypot(seg[..., 0], seg[..., 1]), axis=1, out=cum[:, 1:])  # arc length at each point [m]
     bad_wp |= cum[:, 1:] > MAX_PATH_LENGTH_M
     length = np.minimum(cum[:, -1], MAX_PATH_LENGTH_M)  # (K,)
-    # Samples at s = 0, step, 2 step, ... With the `free` policy, a path's tail beyond its last segment
-    # that can touch the map is unknown and can never collide, so it is not sampled.
-    S = int(np.floor(min(length.max(), _sampled_length(pts, cum, fmap, cfg)) / step + 1e-9)) + 1
 
-    # --- resample every path each `step` of arc length, layout (S, K) --------------------------------
-    # Segment of each sample: mark the first sample past each inner path point, then count the marks.
-    first_after = np.minimum(np.ceil(cum[:, 1:T] / step - 1e-9), S).astype(np.intp)  # (K, T-1)
-    marks = np.bincount((first_after * K + np.arange(K)[:, None]).ravel(), minlength=(S + 1) * K)
-    idx_dtype = np.uint8 if T < 256 else np.int32
-    seg_idx = np.cumsum(marks[: S * K].reshape(S, K).astype(idx_dtype), axis=0, dtype=idx_dtype)  # (S, K)
-    # On segment j, p(s) = a_j + s u_j with u_j its unit direction and a_j = p_j - cum_j u_j. Both are
-    # taken in map-cell units, as (T, K) tables per component, and read per sample with cv2.remap
-    # (row = segment index, column = trajectory), so that p(s) is directly a remap map.
-    inv_len = np.divide(1.0, seg_len, out=np.zeros_like(seg_len), where=seg_len > 0)
-    unit = seg * inv_len[..., None]  # (K, T, 2) (x, y)
-    a = pts[:, :-1] - cum[:, :-1, None] * unit  # (K, T, 2) [m]
-    inv_res = 1.0 / fmap.resolution_m
-    x0, y0 = fmap.origin_m
-    table = np.empty((T, K, 4), np.float32)  # one 4-channel image, read by a single remap
-    table[..., 0] = ((a[..., 1] - y0) * inv_res).T  # map column j <- y
-    table[..., 1] = ((a[..., 0] - x0) * inv_res).T  # map row i <- x
-    table[..., 2] = (unit[..., 1] * inv_res).T
-    table[..., 3] = (unit[..., 0] * inv_res).T
-    cols = np.ascontiguousarray(np.broadcast_to(np.arange(K, dtype=np.float32), (S, K)))
-    per_sample = _gather(table, seg_idx.astype(np.float32), cols)  # (S, K, 4)
-    a_col, a_row = per_sample[..., 0], per_sample[..., 1]
-    col, row = per_sample[..., 2].copy(), per_sample[..., 3].copy()  # (S, K) contiguous
-    # Arc length of each sample, held at the path's end: samples past a shorter path's end sit on
-    # its last waypoint and re-test it.
-    s = np.minimum(np.arange(S, dtype=np.float32)[:, None] * np.float32(step), length.astype(np.float32))
-    np.multiply(col, s, out=col)  # sample position a + s u, in cells
-    np.add(col, a_col, out=col)
-    np.multiply(row, s, out=row)
-    np.add(row, a_row, out=row)
-    r2 = None
-    if cfg.unknown.mode == "blocked_beyond":  # squared distance from the robot [m^2]
-        xs = row * np.float32(fmap.resolution_m) + np.float32(x0)
-        ys = col * np.float32(fmap.resolution_m) + np.float32(y0)
-        r2 = xs * xs + ys * ys
-    np.floor(col, out=col)  # (S, K) map cell (i = row, j = col) of each sample
-    np.floor(row, out=row)
-
-    # --- footprint max at every sample (NaN = unknown or off the map) --------------------------------
-    # z has m rows of ground (z = 0) behind the start: the robot stands on the ground plane there.
-    z = np.zeros((m + S, K), np.float32)  # (m+S, K)
-    cv2.remap(
+    # --- densify and test, Eq. (filtro-col) -----------------------------------------------------------
+    s_first = np.empty(K)
+    max_tan = np.empty(K)
+    _filter_kernel(
+        pts,
+        cum,
+        length,
         fmap.z_max_m,
-        col,
-        row,
-        cv2.INTER_NEAREST,
-        dst=z[m:],
-        borderMode=cv2.BORDER_CONSTANT,
-        borderValue=np.nan,
+        float(fmap.origin_m[0]),
+        float(fmap.origin_m[1]),
+        float(fmap.resolution_m),
+        step,
+        m,
+        float(np.tan(np.radians(cfg.theta_max_deg))),
+        {"free": _FREE, "blocked": _BLOCKED, "blocked_beyond": _BLOCKED_BEYOND}[cfg.unknown.mode],
+        float(cfg.unknown.range_m) ** 2,
+        s_first,
+        max_tan,
     )
-    z[m] = 0.0  # the robot's own footprint is the ground it stands on
-    known = ~np.isnan(z)  # (m+S, K)
-
-    # --- Eq. (filtro-col) over the slope baseline ------------------------------------------------------
-    # Reference for row r: the last known row at or before r - m, at its true distance.
-    rows = np.arange(m + S, dtype=np.int32)[:, None]
-    last_known = _cummax_rows(rows * known)  # (m+S, K)
-    ref = last_known[:S]  # (S, K) reference row of samples m..m+S-1
-    z_ref = _gather(z, ref.astype(np.float32), cols)  # never a NaN
-    d_ref = (rows[m:] - ref).astype(np.float32) * np.float32(step)  # (S, K) >= m step
-    rise = z[m:] - z_ref  # (S, K); NaN where unknown
-    tan_max = np.float32(np.tan(np.radians(cfg.theta_max_deg)))
-    steep = rise > tan_max * d_ref  # (S, K)
-    if cfg.unknown.mode == "blocked":
-        steep |= ~known[m:]
-    elif r2 is not None:
-        steep |= ~known[m:] & (r2 > np.float32(cfg.unknown.range_m**2))
 
     # --- outputs per trajectory ----------------------------------------------------------------------
-    any_steep = steep.any(axis=0)  # (K,)
-    s_first = np.where(any_steep, np.minimum(np.argmax(steep, axis=0) * step, length), np.inf)  # (K,) [m]
+    any_steep = np.isfinite(s_first)  # (K,)
     # The waypoint that ends the segment holding the first colliding sample.
     wp_steep = np.minimum((cum[:, 1:] < s_first[:, None] - 1e-9).sum(axis=1), T - 1)
     wp_steep = np.where(any_steep, wp_steep, T)
     wp_bad = np.where(bad_wp.any(axis=1), np.argmax(bad_wp, axis=1), T)
     first = np.minimum(wp_steep, wp_bad)
     hit = first < T
-    max_tan = np.fmax.reduce(rise[1:] / d_ref[1:], axis=0) if S > 1 else np.full(K, np.nan)
-    max_slope = np.arctan(max_tan.astype(np.float64))
-    return CollisionResult(~hit, np.where(hit, first, -1).astype(np.int64), max_slope, step, m * step, S)
+    n_samples = int(np.floor(length.max() / step + 1e-9)) + 1
+    return CollisionResult(
+        ~hit, np.where(hit, first, -1).astype(np.int64), np.arctan(max_tan), step, m * step, n_samples
+    )
 
 
 def collision_filter_map(

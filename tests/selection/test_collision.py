@@ -144,8 +144,7 @@ def test_bad_trajectories() -> None:
 
 
 def test_path_that_leaves_the_map_and_comes_back_still_collides() -> None:
-    # The `free` policy stops sampling a path after its last segment that can touch the map; a path
-    # that goes off the left edge (y > 9 m) and comes back must still be sampled up to the wall.
+    # A path that goes off the left edge (y > 9 m) and comes back must still be tested up to the wall.
     wall = wall_cloud((8.0, 8.4), (-9.0, 9.0), 1.0)
     cloud = np.concatenate([ground_cloud(), wall])
     out_and_back = np.array([[1.0, 4.0], [2.0, 9.5], [3.0, 11.0], [5.0, 11.0], [6.0, 8.0], [9.0, 6.0]])[None]
@@ -154,8 +153,9 @@ def test_path_that_leaves_the_map_and_comes_back_still_collides() -> None:
     res_tail = _run(cloud, off_tail)
     assert not res_back.feasible[0] and res_back.first_collision[0] == 5
     assert res_tail.feasible[0]  # the wall lies under its off-map tail: unknown, free
-    # Sampled up to the end of (1, 4) -> (2, 9.5), the last segment that can touch the map; the
-    # tail from (2, 9.5) on lies beyond the map's left edge and is not sampled.
-    assert res_tail.n_samples == int((np.hypot(1, 4) + np.hypot(1, 5.5)) / 0.1) + 1
+    # Every path is sampled over its whole length (off-map samples are unknown).
+    assert (
+        res_tail.n_samples == int((np.hypot(1, 4) + np.hypot(1, 5.5) + np.hypot(1, 1.5) + 6 + 11) / 0.1) + 1
+    )
     blocked = _run(cloud, off_tail, CollisionConfig(unknown=UnknownPolicy(mode="blocked")))
     assert not blocked.feasible[0]

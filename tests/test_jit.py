@@ -1,0 +1,26 @@
+"""semnav.jit: kernels work without a writable cache, and the warm-up compiles them all."""
+
+from __future__ import annotations
+
+import numba
+import pytest
+
+from semnav.jit import njit, warm_up
+
+
+def test_njit_falls_back_to_no_cache_when_none_can_be_written() -> None:
+    ns: dict[str, object] = {}
+    exec("def add_one(x):\n    return x + 1\n", ns)  # no source file: numba has nowhere to cache it
+    with pytest.raises(RuntimeError, match="no locator"):
+        numba.njit(cache=True)(ns["add_one"])
+    f = njit(ns["add_one"])  # type: ignore[arg-type]
+    assert f(41) == 42
+
+
+def test_warm_up_compiles_every_kernel() -> None:
+    from semnav.data import voxel
+    from semnav.selection import collision
+
+    warm_up()
+    kernels = [collision._filter_kernel, voxel._valid_rows, voxel._packed, voxel._first_of_runs, voxel._choose]
+    assert all(k.signatures for k in kernels)
