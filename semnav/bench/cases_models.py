@@ -5,8 +5,9 @@ navae           PointNet features + I_seg given, then the prior encoder, K = 200
                 Baseline: the same network drawing the K samples one at a time.
 obs_processing  3 raw OS1-64-sized clouds (65,536 points each) voxelised to N_p = 2,560, PointNet
                 on the three clouds in one batch, and I_seg (scatter-mean + separable Gaussian).
-                Baseline: the straightforward path: PointNet cloud by cloud, a per-point Python
-                rasterisation loop and a dense 2-D (31 x 31) Gaussian convolution.
+                Baseline: the straightforward path: a shuffle + np.unique voxeliser, PointNet cloud
+                by cloud, a per-point Python rasterisation loop and a dense 2-D (31 x 31) Gaussian
+                convolution.
 The shipped checkpoint (generator.checkpoint) is used when present, random weights otherwise
 (the notes say which); timing does not depend on the weights.
 """
@@ -79,6 +80,20 @@ def _raw_clouds(ctx: BenchContext, rng: np.random.Generator) -> list[np.ndarray]
     return out
 
 
+def voxelise_unique(
+    points: np.ndarray, voxel_m: float, n_points: int, rng: np.random.Generator
+) -> np.ndarray:
+    """The straightforward voxeliser (the baseline): shuffle, np.unique over the (N, 3) integer
+    cells, keep each voxel's first point, then subsample or pad with rng.choice."""
+    pts = points[np.isfinite(points).all(axis=1)]
+    shuffled = pts[rng.permutation(len(pts))]
+    cells = np.floor(shuffled[:, :3] / voxel_m).astype(np.int64)
+    _, first = np.unique(cells, axis=0, return_index=True)
+    reps = shuffled[first]
+    pick = rng.choice(len(reps), size=n_points, replace=len(reps) < n_points)
+    return reps[pick].astype(np.float32)
+
+
 def _obs_parts(ctx: BenchContext) -> tuple[Fn, Fn, Fn, Fn]:
     from semnav.data.voxel import voxelise
 
@@ -100,8 +115,11 @@ def _obs_parts(ctx: BenchContext) -> tuple[Fn, Fn, Fn, Fn]:
     r = (k2d.shape[-1] - 1) // 2
 
     @torch.inference_mode()
-    def baseline() -> object:
-        clouds = torch.from_numpy(voxelised())
+    def baseline(clouds_np: np.ndarray | None = None) -> object:
+        if clouds_np is None:
+            vrng = np.random.default_rng(1)
+            clouds_np = np.stack([voxelise_unique(c, m.voxel_m, m.n_points, vrng) for c in raw])
+        clouds = torch.from_numpy(clouds_np)
         margins, feats = [], []
         for c in clouds:  # one PointNet call per cloud
             out = gen.pointnet(c.unsqueeze(0))
@@ -128,7 +146,7 @@ def _obs_parts(ctx: BenchContext) -> tuple[Fn, Fn, Fn, Fn]:
         v = torch.from_numpy(voxelised())
         out = gen.pointnet(v)
         a = segmentation_heatmap(v[..., :2].reshape(1, -1, 2), out.margin.reshape(1, -1), geo, sigma)[0]
-    b = baseline()[0]
+    b = baseline(voxelised())[0]  # the same clouds: the networks and the heatmaps must agree
     if not torch.allclose(a, b, atol=1e-4):
         raise AssertionError("obs_processing: fast and baseline heatmaps differ")
     pre = voxelised()
@@ -145,7 +163,7 @@ def _obs_custom(ctx: BenchContext) -> dict[str, object]:
     return {
         "ms": ms,
         "baseline_ms": base_ms,
-        "baseline": "PointNet per cloud + per-point Python rasterisation + dense 31x31 Gaussian",
+        "baseline": "np.unique voxeliser + PointNet per cloud + per-point Python rasterisation + dense 31x31 Gaussian",
         "voxelise_3_clouds_ms": round(median_ms(vox, reps), 3),
         "pointnet_and_iseg_ms": round(median_ms(net, reps), 3),
     }
@@ -161,7 +179,7 @@ CASES: list[BenchCase] = [
     ),
     BenchCase(
         name="obs_processing",
-        baseline="PointNet per cloud + per-point Python rasterisation + dense 31x31 Gaussian",
+        baseline="np.unique voxeliser + PointNet per cloud + per-point Python rasterisation + dense 31x31 Gaussian",
         custom=_obs_custom,
         notes="voxelise 3 x 65,536-point clouds to 2,560 (semnav.data.voxel) + PointNet (one batch) + I_seg",
     ),

@@ -114,13 +114,37 @@ class PointNet(nn.Module):
         x = self.normalise(torch.nan_to_num(points)).reshape(b * n, -1)  # (B*N, 4)
         local_flat = self.local_mlp(x)  # (B*N, L)
         local = local_flat.view(b, n, -1)  # (B, N, L)
-        g = self.global_mlp(local_flat).view(b, n, -1)  # (B, N, G)
+        global_feature = self._global_max_pool(local_flat, b, n, valid)  # (B, G)
+        hid = self.head_local(local)  # (B, N, H)
+        hid += self.head_global(global_feature).unsqueeze(1)
+        return PointNetOutput(logits=self.head_out(hid.relu_()), global_feature=global_feature)
+
+    def _global_max_pool(
+        self, local_flat: torch.Tensor, b: int, n: int, valid: torch.Tensor | None
+    ) -> torch.Tensor:
+        """max over the valid points of global_mlp(local) -> (B, G); 0 for a cloud with none.
+
+        With BatchNorm folded (inference), global_mlp ends in Linear + ReLU, and since x -> x + b and
+        ReLU are monotone, max_n ReLU(W x_n + b) = ReLU(max_n (W x_n) + b) exactly: the bias and
+        the ReLU are applied to the (B, G) maximum instead of the (B, N, G) per-point features.
+        """
+        mlp = self.global_mlp
+        last, act = mlp[-2], mlp[-1]
+        if isinstance(last, nn.Linear) and isinstance(act, nn.ReLU):
+            pre = local_flat
+            for m in list(mlp)[:-2]:
+                pre = m(pre)
+            g = torch.mm(pre, last.weight.t()).view(b, n, -1)  # (B, N, G) W x, no bias
+            if valid is not None and not bool(valid.all()):
+                g.masked_fill_(~valid.unsqueeze(-1), float("-inf"))
+            top = g.amax(dim=1)  # (B, G); -inf for an all-padding cloud
+            if last.bias is not None:
+                top = top + last.bias
+            return top.clamp_min(0.0)  # ReLU; -inf -> 0
+        g = mlp(local_flat).view(b, n, -1)  # (B, N, G) (training: BatchNorm in between)
         if valid is not None:
             g = g.masked_fill(~valid.unsqueeze(-1), float("-inf"))
-        global_feature = g.amax(dim=1)  # (B, G)
-        global_feature = torch.nan_to_num(global_feature, neginf=0.0)  # all-padding clouds
-        hid = F.relu(self.head_local(local) + self.head_global(global_feature).unsqueeze(1))  # (B, N, H)
-        return PointNetOutput(logits=self.head_out(hid), global_feature=global_feature)
+        return torch.nan_to_num(g.amax(dim=1), neginf=0.0)  # all-padding clouds
 
 
 def weighted_cross_entropy(

@@ -41,3 +41,23 @@ def test_seeded() -> None:
     a = voxel_indices(pts, 0.2, 500, np.random.default_rng(9))[0]
     b = voxel_indices(pts, 0.2, 500, np.random.default_rng(9))[0]
     np.testing.assert_array_equal(a, b)
+
+
+def test_representative_and_subset_are_uniformly_random() -> None:
+    # Voxel A holds rows 0 and 1, voxel B row 2, voxels C..J rows 3..10: over many seeds each row
+    # of A represents it about half the time, and each of the 10 voxels is kept about half the
+    # time when 5 of them are drawn.
+    pts = np.array([[0.01, 0, 0], [0.02, 0, 0]] + [[1.0 + k, 0, 0] for k in range(9)])
+    picked_0 = kept = 0
+    n_runs = 2000
+    counts = np.zeros(len(pts))
+    for seed in range(n_runs):
+        idx, n_vox = voxel_indices(pts, 0.5, 5, np.random.default_rng(seed))
+        assert n_vox == 10 and len(set(idx.tolist())) == 5 and not {0, 1} <= set(idx.tolist())
+        counts[idx] += 1
+        if 0 in idx or 1 in idx:
+            kept += 1
+            picked_0 += 0 in idx
+    assert abs(picked_0 / kept - 0.5) < 0.05
+    per_voxel = np.r_[counts[0] + counts[1], counts[2:]] / n_runs
+    np.testing.assert_allclose(per_voxel, 0.5, atol=0.05)
