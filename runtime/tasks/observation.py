@@ -133,6 +133,7 @@ class ObservationTask(Task):
             ecfg = self.cfg.elevation
             emap = build_elevation_map(pts, ecfg, self.cfg.robot.height_m)
             scan_known = emap.known
+            scan_h = emap.height_m  # this scan's own returns (carry_forward makes a new map)
             seen = np.where(scan_known, np.float32(now), np.float32(-np.inf)).astype(np.float32)
             if prev is not None and prev.seen_s is not None and ecfg.fill_s > 0:
                 rel = pose.relative_to(prev.pose)
@@ -142,7 +143,7 @@ class ObservationTask(Task):
             x0, y0 = emap.origin_m
             omap = obstacle_map_from_heights(emap.height_m, x0, y0, emap.resolution_m, pose)
             prev_om = prev.obstacles if prev is not None else None
-            omap = remember_obstacles(omap, scan_known, prev_om, now, ecfg.memory_s)
+            omap = remember_obstacles(omap, scan_h, prev_om, now, ecfg.memory_s)
             elev = ElevationState(emap, omap, pose, now, seen)
         return obs, elev
 

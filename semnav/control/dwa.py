@@ -90,6 +90,12 @@ class DWAPlanner:
             here = float(obstacles.clearance_at(obstacles.pose.to_base(pose.to_odom(np.zeros((1, 2)))))[0])
             hard = 0.5 * math.sqrt(2.0) * self.robot.footprint_m + 0.1  # + one cell of map error
             admissible = (clr >= min(here, margin) - 0.02) & (clr > hard)
+            if not admissible.any():
+                # Closer than even that (the robot was carried there, or the obstacle was only
+                # recognised now): admit what never comes closer and ends farther away, so it
+                # backs off the obstacle instead of standing there for good.
+                end_clr = obstacles.clearance_at(obstacles.pose.to_base(pts[:, -1]))
+                admissible = (clr >= here - 0.02) & (end_clr > here + 0.02)
         # Slower samples are safe longer: also admit stopping in place when nothing else is.
         clear_term = 1.0 / np.maximum(clr - margin, 0.05)
         speed = v / max(self.cfg.cruise_speed_mps, 1e-3)

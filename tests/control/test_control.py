@@ -123,22 +123,43 @@ def test_obstacle_memory_keeps_unseen_cells_moves_them_and_forgets_them():
     # A post 2 m ahead, seen at t = 0.
     h = np.zeros((180, 180), np.float32)
     h[30:33, 89:92] = 1.0  # x in [2.0, 2.3), y in [-0.1, 0.2)
-    first = remember_obstacles(omap(h), np.isfinite(h), None, 0.0, 3.0)
+    first = remember_obstacles(omap(h), h, None, 0.0, 3.0)
     assert first.obstacle[30:33, 89:92].any()
     # The robot moved 1 m forward; the post now lies in the blind ring (no returns near the robot).
     blind = np.zeros((180, 180), np.float32)
     blind[:40, :] = np.nan  # x < 3 m unseen
     pose1 = Pose2D(1.0, 0.0, 0.0)
-    second = remember_obstacles(omap(blind, pose1), np.isfinite(blind), first, 1.0, 3.0)
+    second = remember_obstacles(omap(blind, pose1), blind, first, 1.0, 3.0)
     assert second.obstacle[20:23, 89:92].any(), "carried 1 m closer in the new frame"
     assert not second.obstacle[30:33, 89:92].any()
     assert second.clearance_at(np.array([[1.15, 0.05]]))[0] < 0.2
     # Seen again as free ground: cleared at once. Unseen for longer than memory_s: forgotten.
     seen_free = np.zeros((180, 180), np.float32)
-    assert not remember_obstacles(
-        omap(seen_free, pose1), np.isfinite(seen_free), second, 1.5, 3.0
-    ).obstacle.any()
-    assert not remember_obstacles(omap(blind, pose1), np.isfinite(blind), second, 3.5, 3.0).obstacle.any()
+    assert not remember_obstacles(omap(seen_free, pose1), seen_free, second, 1.5, 3.0).obstacle.any()
+    assert not remember_obstacles(omap(blind, pose1), blind, second, 3.5, 3.0).obstacle.any()
+
+
+def test_obstacle_memory_keeps_an_obstacle_whose_top_is_still_seen():
+    # A hedge 2 m ahead, seen at t = 0 with the ground around it: an obstacle.
+    h = np.zeros((180, 180), np.float32)
+    h[30:36, 85:95] = 0.9
+    first = remember_obstacles(omap(h), h, None, 0.0, 3.0)
+    assert first.obstacle[30:36, 85:95].any()
+    # Closer, the ground around it falls in the blind ring: the scan sees only the hedge's top, so
+    # the 3x3 step test finds nothing there; the remembered hedge stays, seen again each scan.
+    top_only = np.full((180, 180), np.nan, np.float32)
+    top_only[20:26, 85:95] = 0.9
+    pose1 = Pose2D(1.0, 0.0, 0.0)
+    assert not omap(top_only, pose1).obstacle.any()
+    mem = first
+    for t in (1.0, 2.5, 4.0, 5.5):  # beyond memory_s after the last detection: still refreshed
+        mem = remember_obstacles(omap(top_only, pose1), top_only, mem, t, 3.0)
+        assert mem.obstacle[20:26, 85:95].any(), t
+        assert mem.clearance_at(np.array([[1.0, 0.0]]))[0] < 0.2
+    # The hedge's cells seen at ground level: it is gone, and so is the obstacle.
+    gone = np.full((180, 180), np.nan, np.float32)
+    gone[20:26, 85:95] = 0.0
+    assert not remember_obstacles(omap(gone, pose1), gone, mem, 6.0, 3.0).obstacle.any()
 
 
 def test_dwa_leaves_a_corner_it_is_already_too_close_to():
@@ -150,3 +171,20 @@ def test_dwa_leaves_a_corner_it_is_already_too_close_to():
     assert m.clearance_at(np.array([[0.0, 0.0]]))[0] < 0.5 * robot.footprint_m + planner.clearance_m
     cmd = dwa.plan(Pose2D(0, 0, 0), 0.3, 0.0, np.array([3.0, -1.0]), m)
     assert not cmd.blocked and cmd.v_mps > 0.0, "it drives away from the wall instead of freezing"
+
+
+def test_dwa_backs_off_an_obstacle_closer_than_its_hard_limit():
+    # A hedge 0.62 m to the right of the robot's centre: closer than the footprint's half-diagonal
+    # plus a cell (0.74 m), so not even the corner rule admits anything; the target lies past it.
+    robot, planner = RobotConfig(), PlannerConfig()
+    dwa = DWAPlanner(planner, robot)
+    h = np.zeros((180, 180), np.float32)
+    h[0:40, 82:85] = 0.9  # y in [-0.8, -0.5), x in [-1, 3)
+    m = omap(h)
+    here = float(m.clearance_at(np.array([[0.0, 0.0]]))[0])
+    assert here < 0.5 * math.sqrt(2.0) * robot.footprint_m + 0.1
+    cmd = dwa.plan(Pose2D(0, 0, 0), 0.2, 0.0, np.array([3.0, -0.3]), m)
+    assert not cmd.blocked and cmd.w_radps > 0.0, "it turns away from the hedge instead of freezing"
+    # What it commands never brings the robot closer.
+    roll = dwa.rollouts(np.array([cmd.v_mps]), np.array([cmd.w_radps]))[0]
+    assert m.clearance_at(roll[:, :2]).min() >= here - 0.02
