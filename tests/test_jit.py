@@ -22,5 +22,11 @@ def test_warm_up_compiles_every_kernel() -> None:
     from semnav.selection import collision
 
     warm_up()
-    kernels = [collision._filter_kernel, voxel._valid_rows, voxel._packed, voxel._first_of_runs, voxel._choose]
+    kernels = [
+        collision._filter_kernel,
+        voxel._valid_rows,
+        voxel._packed,
+        voxel._first_of_runs,
+        voxel._choose,
+    ]
     assert all(k.signatures for k in kernels)
