@@ -82,6 +82,7 @@ collision:
   unknown:
     mode: free
     range_m: 12.0
+    near_m: [3.0, 7.0]
 
 selection:
   gamma: 0.8

@@ -152,8 +152,19 @@ class ElevationConfig(Section):
 class UnknownPolicy(Section):
     """What an unknown elevation cell means to the collision filter."""
 
-    mode: Literal["free", "blocked", "blocked_beyond"] = "free"
+    mode: Literal["free", "blocked", "blocked_beyond", "blocked_near"] = "free"
     range_m: float = Field(12.0, gt=0)  # for blocked_beyond: unknown cells farther than this block
+    # for blocked_near: unknown footprints at near_m[0] < r <= near_m[1] from the robot block. There
+    # the LiDAR sees flat ground in every footprint, so no return means a drop (hole, ditch) or a
+    # shadow; inside near_m[0] lies its blind ring, beyond near_m[1] its rings are too far apart.
+    near_m: tuple[float, float] = (3.0, 7.0)
+
+    @field_validator("near_m")
+    @classmethod
+    def _ordered(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not 0 <= v[0] < v[1]:
+            raise ValueError(f"must be 0 <= near < far (got {list(v)})")
+        return v
 
 
 class CollisionConfig(Section):

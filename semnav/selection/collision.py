@@ -26,8 +26,11 @@ How this module applies the equation
   take ~0.3 ms. Samples off the map are unknown.
 * **Unknown footprints** follow ``CollisionConfig.unknown``: ``free`` skips them and measures the
   next slope from the last known point, over the true distance; ``blocked`` makes them collide;
-  ``blocked_beyond`` makes them collide only farther than ``range_m`` from the robot. Points off the
-  map are unknown.
+  ``blocked_beyond`` makes them collide only farther than ``range_m`` from the robot;
+  ``blocked_near`` makes them collide between ``near_m[0]`` and ``near_m[1]`` from the robot, where
+  the LiDAR sees flat ground in every footprint, so that a footprint with no return is a drop
+  (a hole, a ditch: a negative obstacle shows only as the shadow beyond its rim) or the shadow of
+  an obstacle. Points off the map are unknown.
 * Only climbs are tested (theta > theta_max, signed as in the paper); drops are not.
 """
 
@@ -95,7 +98,7 @@ def _check_trajectories(trajs_xy: ArrayLike) -> NDArray[np.float64]:
     return t[:, :, :2]
 
 
-_FREE, _BLOCKED, _BLOCKED_BEYOND = 0, 1, 2  # `CollisionConfig.unknown.mode`, as the kernel's int
+_FREE, _BLOCKED, _BLOCKED_BEYOND, _BLOCKED_NEAR = 0, 1, 2, 3  # `unknown.mode`, as the kernel's int
 
 
 @njit
@@ -112,6 +115,7 @@ def _filter_kernel(
     tan_max: float,
     mode: int,
     range2: float,
+    near2: tuple[float, float],
     s_first: NDArray[np.float64],  # out (K,) arc length of the first steep sample [m]; inf = none
     max_tan: NDArray[np.float64],  # out (K,) steepest tan(theta) measured; NaN = none known
 ) -> None:
@@ -160,7 +164,12 @@ def _filter_kernel(
                     max_tan[k] = rise / d
                 steep = rise > tan_max * d
             else:
-                steep = mode == _BLOCKED or (mode == _BLOCKED_BEYOND and x * x + y * y > range2)
+                r2 = x * x + y * y
+                steep = (
+                    mode == _BLOCKED
+                    or (mode == _BLOCKED_BEYOND and r2 > range2)
+                    or (mode == _BLOCKED_NEAR and near2[0] < r2 <= near2[1])
+                )
             if steep and s_first[k] == np.inf:
                 s_first[k] = s
 
@@ -215,8 +224,11 @@ def collision_filter(
         step,
         m,
         float(np.tan(np.radians(cfg.theta_max_deg))),
-        {"free": _FREE, "blocked": _BLOCKED, "blocked_beyond": _BLOCKED_BEYOND}[cfg.unknown.mode],
+        {"free": _FREE, "blocked": _BLOCKED, "blocked_beyond": _BLOCKED_BEYOND, "blocked_near": _BLOCKED_NEAR}[
+            cfg.unknown.mode
+        ],
         float(cfg.unknown.range_m) ** 2,
+        (float(cfg.unknown.near_m[0]) ** 2, float(cfg.unknown.near_m[1]) ** 2),
         s_first,
         max_tan,
     )

@@ -94,6 +94,24 @@ def test_unknown_policies() -> None:
     assert _run(near, path, far_enough).feasible[0]
 
 
+def test_blocked_near_policy_stops_paths_into_a_hole_that_shows_only_as_missing_returns() -> None:
+    # Ground all round, except a 1.5 m x 2 m hole 5 m ahead with no return inside (the LiDAR sees
+    # its near rim, the rest is the shadow beyond it): `free` drives in, `blocked_near` does not.
+    ground = ground_cloud()
+    x, y = ground[:, 0], ground[:, 1]
+    holed = ground[~((x >= 5.0) & (x < 6.5) & (np.abs(y) < 1.0))]
+    into, beside = straight(1.0, n=10), straight(1.0, n=10, heading_rad=0.6)
+    near = CollisionConfig(unknown=UnknownPolicy(mode="blocked_near", near_m=(3.0, 7.0)))
+    assert _run(holed, into, COL).feasible[0]
+    res = _run(holed, np.concatenate([into, beside]), near)
+    np.testing.assert_array_equal(res.feasible, [False, True])
+    # The footprint (0.45 m half side) is all-unknown from x = 5.45: the segment ending at waypoint 5.
+    assert res.first_collision[0] == 5
+    # The same hole farther than near_m[1]: the rings are too sparse there to tell, and it is free.
+    far = CollisionConfig(unknown=UnknownPolicy(mode="blocked_near", near_m=(3.0, 4.5)))
+    assert _run(holed, into, far).feasible[0]
+
+
 def test_free_policy_measures_over_unknown_gap() -> None:
     # Known ground, a 3 m unknown gap, then a 1.5 m plateau: the climb is judged from the last
     # known point before the gap, over the true distance.
