@@ -86,7 +86,7 @@ collision:
 
 selection:
   gamma: 0.8
-  alpha1: 2.0
+  alpha1: 4.0
   alpha2: 0.2
   occlusion_cost: 2.0
   occlusion_threshold: 2.0

@@ -193,7 +193,7 @@ class SelectionConfig(Section):
     """Semantic and goal costs (Eq. selection-cost-function) and the update policy (Sec. III-B.4)."""
 
     gamma: float = Field(0.8, gt=0, le=1)  # discount per waypoint
-    alpha1: float = Field(2.0, ge=0)  # goal distance weight
+    alpha1: float = Field(4.0, ge=0)  # goal distance weight
     alpha2: float = Field(0.2, ge=0)  # final heading weight
     occlusion_cost: float = Field(2.0, ge=0)  # C_u
     occlusion_threshold: float = 2.0  # T_occ: a waypoint whose I_c > T_occ is occluded

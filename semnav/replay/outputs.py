@@ -221,7 +221,7 @@ def _close(a: NDArray[Any], b: NDArray[Any], tol: float) -> NDArray[np.bool_]:
 def _max_abs(a: NDArray[Any], b: NDArray[Any]) -> float:
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
     fin = np.isfinite(a) & np.isfinite(b)
-    return float(np.abs(a - b)[fin].max()) if fin.any() else math.nan
+    return float(np.abs(a[fin] - b[fin]).max()) if fin.any() else math.nan  # inf - inf: not compared
 
 
 def _count(rep: DiffReport, what: str, n: int, n_ref: int) -> bool:

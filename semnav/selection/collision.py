@@ -99,6 +99,12 @@ def _check_trajectories(trajs_xy: ArrayLike) -> NDArray[np.float64]:
 
 
 _FREE, _BLOCKED, _BLOCKED_BEYOND, _BLOCKED_NEAR = 0, 1, 2, 3  # `unknown.mode`, as the kernel's int
+_MODES = {
+    "free": _FREE,
+    "blocked": _BLOCKED,
+    "blocked_beyond": _BLOCKED_BEYOND,
+    "blocked_near": _BLOCKED_NEAR,
+}
 
 
 @njit
@@ -224,9 +230,7 @@ def collision_filter(
         step,
         m,
         float(np.tan(np.radians(cfg.theta_max_deg))),
-        {"free": _FREE, "blocked": _BLOCKED, "blocked_beyond": _BLOCKED_BEYOND, "blocked_near": _BLOCKED_NEAR}[
-            cfg.unknown.mode
-        ],
+        _MODES[cfg.unknown.mode],
         float(cfg.unknown.range_m) ** 2,
         (float(cfg.unknown.near_m[0]) ** 2, float(cfg.unknown.near_m[1]) ** 2),
         s_first,

@@ -29,13 +29,10 @@ def test_shipped_config_is_valid_and_matches_the_paper():
     assert cfg.model.n_points == 2560 and cfg.model.n_clouds == 3
     assert (cfg.model.feature_dim, cfg.model.latent_dim) == (256, 512)
     sel = cfg.selection
-    assert (sel.gamma, sel.alpha1, sel.alpha2, sel.occlusion_cost, sel.occlusion_threshold) == (
-        0.8,
-        2,
-        0.2,
-        2,
-        2,
-    )
+    assert (sel.gamma, sel.alpha2, sel.occlusion_cost, sel.occlusion_threshold) == (0.8, 0.2, 2, 2)
+    # alpha1 is 4, not the paper's 2: a deliberate deviation (docs/ARCHITECTURE.md, "Where the
+    # paper lives"); `--set selection.alpha1=2` restores the paper's value.
+    assert sel.alpha1 == 4
     costs = {c.name: c.cost for c in cfg.segmentation.classes}
     assert costs == {
         "pavement": 0,

@@ -148,6 +148,19 @@ def test_cli_diff_fails_readably_when_a_parameter_changes(
     assert "ok   cost images: 25" in text  # perception did not change
 
 
+def test_cli_diff_reports_candidate_costs_next_to_infeasible_ones(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    # The paper's alpha1 instead of ours: every candidate's goal cost changes; the infeasible ones
+    # are inf in both and are not compared (inf - inf once raised here).
+    args = ["replay", str(RECORDING), "-o", str(tmp_path / "o.npz"), "--ref", str(REFERENCE)]
+    assert main([*args, "--set", "selection.alpha1=2"]) == 1
+    text = capsys.readouterr().out
+    assert np.isinf(load_outputs(REFERENCE)["cand_cost"][0]).any()
+    assert "FAIL candidate sets: costs differs in 9 of 9" in text and "max |diff|" in text
+    assert "ok   cost images: 25" in text
+
+
 def test_diff_reports_missing_outputs(replayed) -> None:  # type: ignore[no-untyped-def]
     _, _, path = replayed
     ref = load_outputs(path)
