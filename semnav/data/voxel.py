@@ -94,6 +94,15 @@ def _packed(
 
 
 @njit
+def _ties(rows: NDArray[np.int64], seed: np.uint64) -> NDArray[np.uint64]:
+    """The random tie of each row, as `_packed` draws it (for the unpacked path)."""
+    out = np.empty(rows.size, np.uint64)
+    for t in range(rows.size):
+        out[t] = _mix(seed, rows[t])
+    return out
+
+
+@njit
 def _first_of_runs(sorted_packed: NDArray[np.int64], idx_bits: int) -> NDArray[np.int64]:
     """The row of the first (lowest tie) entry of each voxel run, in voxel order."""
     key_shift = idx_bits + _TIE_BITS
@@ -167,7 +176,7 @@ def voxel_indices(
         reps = _first_of_runs(packed, idx_bits)  # (V,) one row per voxel
     else:  # coordinates too spread out to pack: sort by the float cells, then the tie
         c = np.floor(pts[rows, :3] * (1.0 / voxel_m))
-        tie = np.array([_mix(seed, int(i)) for i in rows], dtype=np.uint64)
+        tie = _ties(rows, seed)
         order = np.lexsort((tie, c[:, 2], c[:, 1], c[:, 0]))
         cs = c[order]
         first = np.flatnonzero(np.r_[True, (cs[1:] != cs[:-1]).any(axis=1)])

@@ -61,3 +61,16 @@ def test_representative_and_subset_are_uniformly_random() -> None:
     assert abs(picked_0 / kept - 0.5) < 0.05
     per_voxel = np.r_[counts[0] + counts[1], counts[2:]] / n_runs
     np.testing.assert_allclose(per_voxel, 0.5, atol=0.05)
+
+
+def test_wildly_spread_cloud_takes_the_unpacked_path_with_the_same_result() -> None:
+    # Cells spanning more than 63 bits cannot be packed with the tie and the row: the lexsort
+    # fallback must still give one point per voxel, the same count as the packed path.
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(0, 2, (3000, 3))
+    wild = np.concatenate([pts, [[1e12, -1e12, 1e9]]])
+    idx, n_vox = voxel_indices(wild, 0.1, 500, np.random.default_rng(0))
+    _, n_tame = voxel_indices(pts, 0.1, 500, np.random.default_rng(0))
+    assert n_vox == n_tame + 1
+    cells = np.floor(wild[idx] / 0.1)
+    assert len(np.unique(cells, axis=0)) == 500 == len(set(idx.tolist()))
