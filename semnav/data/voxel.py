@@ -164,9 +164,10 @@ def voxel_indices(
     rows, lohi = _valid_rows(pts, float(voxel_m), max_r2)
     if rows.size == 0:
         return np.full(n_points, -1, dtype=np.int64), 0
-    spans = lohi[1] - lohi[0] + 1.0  # (3,) cells per axis, as floats (a wild cloud may be huge)
+    with np.errstate(over="ignore"):  # a wild cloud's cells may overflow to inf: the unpacked path
+        spans = lohi[1] - lohi[0] + 1.0  # (3,) cells per axis, as floats
+        n_cells = float(np.prod(spans))
     idx_bits = max(1, (pts.shape[0] - 1).bit_length())
-    n_cells = float(np.prod(spans))
     key_bits = (int(n_cells) - 1).bit_length() if n_cells < 2.0**53 else 64
     if key_bits + _TIE_BITS + idx_bits <= 63:
         # One value sort of the packed int64s: numpy's vectorised np.sort is several times faster
@@ -175,7 +176,7 @@ def voxel_indices(
         packed.sort()
         reps = _first_of_runs(packed, idx_bits)  # (V,) one row per voxel
     else:  # coordinates too spread out to pack: sort by the float cells, then the tie
-        c = np.floor(pts[rows, :3] * (1.0 / voxel_m))
+        c = np.floor(pts[rows, :3].astype(np.float64) * (1.0 / voxel_m))  # as the kernels: in float64
         tie = _ties(rows, seed)
         order = np.lexsort((tie, c[:, 2], c[:, 1], c[:, 0]))
         cs = c[order]

@@ -206,13 +206,14 @@ def collision_filter(
         return CollisionResult(empty.astype(bool), empty.astype(np.int64), empty, step, m * step, 0)
 
     # --- path geometry, (K, T+1) ------------------------------------------------------------------
-    bad_wp = ~np.isfinite(w[..., 0] + w[..., 1])  # (K, T); the sum is finite iff both are
+    bad_wp = ~np.isfinite(w).all(axis=-1)  # (K, T)
     if bad_wp.any():
         w = np.where(bad_wp[:, :, None], 0.0, w)
     pts = np.concatenate([np.broadcast_to(np.asarray(start_xy, float), (K, 1, 2)), w], axis=1)  # (K, T+1, 2)
-    seg = np.diff(pts, axis=1)  # (K, T, 2)
     cum = np.zeros((K, T + 1))
-    np.cumsum(np.hypot(seg[..., 0], seg[..., 1]), axis=1, out=cum[:, 1:])  # arc length at each point [m]
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd waypoints: inf lengths, which collide
+        seg = np.diff(pts, axis=1)  # (K, T, 2)
+        np.cumsum(np.hypot(seg[..., 0], seg[..., 1]), axis=1, out=cum[:, 1:])  # arc length at each point [m]
     bad_wp |= cum[:, 1:] > MAX_PATH_LENGTH_M
     length = np.minimum(cum[:, -1], MAX_PATH_LENGTH_M)  # (K,)
 
