@@ -37,8 +37,10 @@ def warm_up() -> None:
     from semnav.selection.collision import FootprintMap, collision_filter
 
     rng = np.random.default_rng(0)
-    for dtype in (np.float32, np.float64):  # runtime clouds are float32, datagen's may be float64
-        voxel_indices(rng.uniform(-1, 1, (8, 4)).astype(dtype), 0.15, 4, rng, 30.0)
-    voxel_indices(np.array([[0.0, 0.0, 0.0], [1e12, -1e12, 1e9]]), 0.15, 4, rng)  # the unpacked path
+    # The runtime's clouds are float32 (semnav.geometry.transform_points3); a wild one takes the
+    # unpacked path, compiled here too so that it never compiles (holding the GIL) mid-run. Other
+    # dtypes (datagen's float64 clouds) compile on first use.
+    voxel_indices(rng.uniform(-1, 1, (8, 4)).astype(np.float32), 0.15, 4, rng, 30.0)
+    voxel_indices(np.array([[0, 0, 0, 0], [1e12, -1e12, 1e9, 0]], np.float32), 0.15, 4, rng)
     fmap = FootprintMap(np.zeros((4, 4), np.float32), (0.0, -0.2), 0.1, 0.1, 1)
     collision_filter(np.zeros((1, 2, 2)), fmap, CollisionConfig())

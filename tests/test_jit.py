@@ -30,3 +30,5 @@ def test_warm_up_compiles_every_kernel() -> None:
         voxel._choose,
     ]
     assert all(k.signatures for k in kernels)
+    # the runtime's clouds are float32: that is the specialisation it must not compile mid-run
+    assert any(str(sig[0].dtype) == "float32" for sig in voxel._valid_rows.signatures)

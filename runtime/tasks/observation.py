@@ -132,9 +132,8 @@ class ObservationTask(Task):
             pts = transform_points3(pts, planar_to_matrix4(cpose.relative_to(pose)))
             ecfg = self.cfg.elevation
             emap = build_elevation_map(pts, ecfg, self.cfg.robot.height_m)
-            scan_known = emap.known
             scan_h = emap.height_m  # this scan's own returns (carry_forward makes a new map)
-            seen = np.where(scan_known, np.float32(now), np.float32(-np.inf)).astype(np.float32)
+            seen = np.where(emap.known, np.float32(now), np.float32(-np.inf)).astype(np.float32)
             if prev is not None and prev.seen_s is not None and ecfg.fill_s > 0:
                 rel = pose.relative_to(prev.pose)
                 emap, seen = carry_forward(

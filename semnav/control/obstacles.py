@@ -16,6 +16,9 @@ from numpy.typing import NDArray
 
 from semnav.geometry import Pose2D
 
+#: Height change across a 3x3 neighbourhood that makes an obstacle cell [m].
+STEP_M = 0.25
+
 
 @dataclass(frozen=True)
 class ObstacleMap:
@@ -64,7 +67,7 @@ def obstacle_map_from_heights(
     y_min_m: float,
     resolution_m: float,
     pose: Pose2D,
-    step_m: float = 0.25,
+    step_m: float = STEP_M,
 ) -> ObstacleMap:
     """Obstacle cells where max - min height over 3x3 exceeds `step_m`; NaN (unknown) ignored."""
     h = np.asarray(height_m, dtype=np.float32)
@@ -85,7 +88,7 @@ def remember_obstacles(
     old: ObstacleMap | None,
     now: float,
     memory_s: float,
-    step_m: float = 0.25,
+    step_m: float = STEP_M,
 ) -> ObstacleMap:
     """Carry the obstacle cells of earlier maps into `new`, moved into its base frame with odometry.
 
@@ -124,4 +127,4 @@ def remember_obstacles(
             seen[jx, jy] = np.maximum(seen[jx, jy], t)
             top[jx, jy] = np.fmax(top[jx, jy], new_top)
     obstacle = np.isfinite(seen)
-    return with_obstacles(new, obstacle, seen, np.where(obstacle, top, np.float32(np.nan)).astype(np.float32))
+    return with_obstacles(new, obstacle, seen, top)  # top is NaN wherever the cell is free

@@ -19,6 +19,7 @@ _MIX1, _MIX2, _GOLDEN = (
 )
 _S30, _S27, _S31, _S32 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(32)
 _TIE_BITS = 20  # random tie-break per point [bits]
+_SUBSET_STREAM = np.uint64(0x5DEECE66D)  # seed offset: the subset draw is independent of the ties
 
 
 @njit
@@ -28,6 +29,12 @@ def _mix(seed: np.uint64, i: int) -> np.uint64:
     z = (z ^ (z >> _S30)) * _MIX1
     z = (z ^ (z >> _S27)) * _MIX2
     return z ^ (z >> _S31)
+
+
+@njit
+def _tie(seed: np.uint64, i: int) -> np.uint64:
+    """The random tie-break of row i: the top `_TIE_BITS` bits of its stream value."""
+    return _mix(seed, i) >> np.uint64(64 - _TIE_BITS)
 
 
 @njit
@@ -88,8 +95,7 @@ def _packed(
         cy = int(np.floor(points[i, 1] * inv) - ly)
         cz = int(np.floor(points[i, 2] * inv) - lz)
         key = (cx * dy + cy) * dz + cz
-        tie = _mix(seed, i) >> np.uint64(64 - _TIE_BITS)
-        out[t] = (np.uint64(key) << key_shift) | (tie << tie_shift) | np.uint64(i)
+        out[t] = (np.uint64(key) << key_shift) | (_tie(seed, i) << tie_shift) | np.uint64(i)
     return out
 
 
@@ -98,7 +104,7 @@ def _ties(rows: NDArray[np.int64], seed: np.uint64) -> NDArray[np.uint64]:
     """The random tie of each row, as `_packed` draws it (for the unpacked path)."""
     out = np.empty(rows.size, np.uint64)
     for t in range(rows.size):
-        out[t] = _mix(seed, rows[t])
+        out[t] = _tie(seed, rows[t])
     return out
 
 
@@ -182,7 +188,7 @@ def voxel_indices(
         cs = c[order]
         first = np.flatnonzero(np.r_[True, (cs[1:] != cs[:-1]).any(axis=1)])
         reps = rows[order[first]]
-    return _choose(reps, n_points, seed ^ np.uint64(0x5DEECE66D)), int(reps.size)
+    return _choose(reps, n_points, seed ^ _SUBSET_STREAM), int(reps.size)
 
 
 def voxelise(

@@ -131,9 +131,7 @@ class PointNet(nn.Module):
         mlp = self.global_mlp
         last, act = mlp[-2], mlp[-1]
         if isinstance(last, nn.Linear) and isinstance(act, nn.ReLU):
-            pre = local_flat
-            for m in list(mlp)[:-2]:
-                pre = m(pre)
+            pre = mlp[:-2](local_flat)  # the layers before the last Linear (none for one layer)
             g = torch.mm(pre, last.weight.t()).view(b, n, -1)  # (B, N, G) W x, no bias
             if valid is not None and not bool(valid.all()):
                 g.masked_fill_(~valid.unsqueeze(-1), float("-inf"))
