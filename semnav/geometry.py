@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from semnav.jit import njit
+
 EARTH_RADIUS_M = 6_378_137.0  # WGS84 equatorial radius
 
 
@@ -55,10 +57,57 @@ def wrap_angle(a: float | NDArray[np.float64]) -> float | NDArray[np.float64]:
     )
 
 
+@njit
+def _finite_rows_kernel(p, n_cols, out):  # pragma: no cover - compiled
+    for i in range(p.shape[0]):
+        ok = True
+        for j in range(n_cols):
+            if not np.isfinite(p[i, j]):
+                ok = False
+                break
+        out[i] = ok
+
+
+def finite_rows(points: NDArray[np.number], n_cols: int | None = None) -> NDArray[np.bool_]:
+    """(N,) whether the first `n_cols` (default all) columns of (N, D) `points` are all finite.
+
+    ``np.isfinite(p).all(axis=1)`` in one compiled pass: numpy's reduction along a short row
+    costs ~10 ns a point, and the runtime does this on every 40k-point scan.
+    """
+    p = np.asarray(points)
+    if p.ndim != 2:
+        raise ValueError(f"points: expected shape (N, D), got {p.shape}")
+    n = p.shape[1] if n_cols is None else min(int(n_cols), p.shape[1])
+    if p.dtype not in (np.float32, np.float64):
+        return np.isfinite(p[:, :n]).all(axis=1)
+    out = np.empty(p.shape[0], dtype=np.bool_)
+    _finite_rows_kernel(p, n, out)
+    return out
+
+
+@njit
+def _transform_kernel(p, R, t, out):  # pragma: no cover - compiled
+    for i in range(p.shape[0]):
+        x, y, z = p[i, 0], p[i, 1], p[i, 2]
+        for r in range(3):
+            out[i, r] = R[r, 0] * x + R[r, 1] * y + R[r, 2] * z + t[r]
+        for c in range(3, p.shape[1]):
+            out[i, c] = p[i, c]
+
+
 def transform_points3(points: NDArray[np.floating], T: NDArray[np.floating]) -> NDArray[np.float32]:
-    """Apply a 4x4 transform to (N, >=3) points; extra columns (intensity) are kept."""
-    out = np.array(points, dtype=np.float32, copy=True)
-    out[:, :3] = points[:, :3] @ T[:3, :3].T.astype(np.float32) + T[:3, 3].astype(np.float32)
+    """Apply a 4x4 transform to (N, >=3) points; extra columns (intensity) are kept. float32 out.
+
+    float32 arithmetic (as the float32 matrix product it replaces), in one compiled pass.
+    """
+    p = np.asarray(points)
+    if p.ndim != 2 or p.shape[1] < 3:
+        raise ValueError(f"points: expected shape (N, >=3), got {p.shape}")
+    T32 = np.asarray(T, dtype=np.float32)
+    out = np.empty(p.shape, dtype=np.float32)
+    if p.dtype != np.float32:
+        p = p.astype(np.float32)
+    _transform_kernel(p, np.ascontiguousarray(T32[:3, :3]), np.ascontiguousarray(T32[:3, 3]), out)
     return out
 
 

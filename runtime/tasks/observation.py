@@ -26,7 +26,14 @@ from runtime.task import Task
 from semnav.config.schema import RootConfig
 from semnav.control.obstacles import obstacle_map_from_heights, remember_obstacles
 from semnav.data.voxel import voxelise
-from semnav.geometry import Pose2D, enu_from_latlon, goal_polar, planar_to_matrix4, transform_points3
+from semnav.geometry import (
+    Pose2D,
+    enu_from_latlon,
+    finite_rows,
+    goal_polar,
+    planar_to_matrix4,
+    transform_points3,
+)
 from semnav.messages import GpsFix, GpsGoal, Odometry, PointCloud
 from semnav.selection.elevation import build_elevation_map, carry_forward
 
@@ -78,7 +85,7 @@ class ObservationTask(Task):
         pts = cloud.points
         if cloud.frame_id not in BASE_FRAMES:
             pts = transform_points3(pts, self.T_base_lidar)
-        finite = np.isfinite(pts).all(axis=1)
+        finite = finite_rows(pts)
         pts = pts[finite]
         if len(pts) == 0:
             self.empty_clouds += 1

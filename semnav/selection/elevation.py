@@ -16,6 +16,8 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from semnav.jit import njit
+
 if TYPE_CHECKING:
     from semnav.config.schema import ElevationConfig
 
@@ -104,6 +106,27 @@ def to_base_frame(points: ArrayLike, T_base_sensor: ArrayLike) -> NDArray[np.flo
     return out
 
 
+@njit
+def _max_per_cell(xyz, x0, y0, inv_res, n_x, n_y, canopy_cut, height, counts):  # pragma: no cover
+    """Per point: finite, inside, below the canopy cut -> max into its cell (float32 throughout)."""
+    for k in range(xyz.shape[0]):
+        x, y, z = xyz[k, 0], xyz[k, 1], xyz[k, 2]
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            counts[1] += 1
+            continue
+        fi = np.floor((x - x0) * inv_res)
+        fj = np.floor((y - y0) * inv_res)
+        if not (fi >= 0 and fi < n_x and fj >= 0 and fj < n_y):
+            continue  # outside
+        if not z <= canopy_cut:
+            counts[2] += 1
+            continue
+        f = int(fi) * n_y + int(fj)
+        if not height[f] >= z:  # NaN (unknown) or lower
+            height[f] = z
+        counts[0] += 1
+
+
 def build_elevation_map(points_base: ArrayLike, cfg: ElevationConfig, robot_height_m: float) -> ElevationMap:
     """Elevation map of Sec. III-B.1: the maximum z per cell of a forward-facing grid.
 
@@ -126,29 +149,30 @@ def build_elevation_map(points_base: ArrayLike, cfg: ElevationConfig, robot_heig
     x0, y0 = cfg.x_min_m, -cfg.width_m / 2.0
     canopy_cut = cfg.canopy_factor * robot_height_m
 
-    xyz = p[:, :3].astype(np.float32, copy=False)  # (N, 3)
-    finite = np.isfinite(xyz).all(axis=1)  # (N,)
-    with np.errstate(invalid="ignore"):
-        fi = np.floor((xyz[:, 0] - np.float32(x0)) * np.float32(1.0 / res))
-        fj = np.floor((xyz[:, 1] - np.float32(y0)) * np.float32(1.0 / res))
-        inside = finite & (fi >= 0) & (fi < n_x) & (fj >= 0) & (fj < n_y)
-        below_canopy = xyz[:, 2] <= canopy_cut
-    use = inside & below_canopy
-    flat = fi[use].astype(np.intp) * n_y + fj[use].astype(np.intp)
-
-    height = np.full(n_x * n_y, -np.inf, dtype=np.float32)
-    np.maximum.at(height, flat, xyz[use, 2])
-    height[np.isneginf(height)] = np.nan
-
+    xyz = p if p.dtype == np.float32 else p[:, :3].astype(np.float32)  # (N, >= 3)
+    height = np.full(n_x * n_y, np.nan, dtype=np.float32)
+    counts = np.zeros(3, dtype=np.int64)  # used, non-finite, canopy
+    _max_per_cell(
+        xyz,
+        np.float32(x0),
+        np.float32(y0),
+        np.float32(1.0 / res),
+        n_x,
+        n_y,
+        np.float32(canopy_cut),
+        height,
+        counts,
+    )
+    n_used, n_nonfinite, n_canopy = (int(v) for v in counts)
     return ElevationMap(
         height_m=height.reshape(n_x, n_y),
         origin_m=(float(x0), float(y0)),
         resolution_m=float(res),
         n_points=int(p.shape[0]),
-        n_used=int(use.sum()),
-        n_nonfinite=int((~finite).sum()),
-        n_canopy=int((inside & ~below_canopy).sum()),
-        n_outside=int((finite & ~inside).sum()),
+        n_used=n_used,
+        n_nonfinite=n_nonfinite,
+        n_canopy=n_canopy,
+        n_outside=int(p.shape[0]) - n_used - n_nonfinite - n_canopy,
         canopy_cut_m=float(canopy_cut),
     )
 

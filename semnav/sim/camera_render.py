@@ -3,8 +3,9 @@
 Every pixel ray comes from `semnav.camera.CameraModel.pixel_rays` (distortion removed), so a world
 point drawn here lands where `CameraModel.project` puts it. Rendering reuses the LiDAR's column
 trick: the horizontal field of view is cut into azimuth *slices* (about one per image column); the
-world is sampled once per slice along a 2-D ray, and each pixel finds its first solid hit with a
-`searchsorted` on the running maximum of its slice's elevation profile. Canopies are intersected
+world is sampled once per slice along a 2-D ray, and each pixel finds its first solid hit where
+the running maximum of its slice's elevation profile reaches its slope (`semnav.sim.march`, one
+compiled walk per slice). Canopies are intersected
 exactly (spheroids), only for the pixels inside each canopy's angular box. Appearance: per-class
 colour, procedural texture (tiles, bricks, windows, grass blades, leaves, noise), a low-frequency
 colour variation, a sun term on vertical faces, distance fog, and a sky gradient.
@@ -29,7 +30,8 @@ from scipy import ndimage
 from semnav.camera import CameraModel
 from semnav.config.schema import SimConfig
 from semnav.sim.classes import ClassTable, SimClass
-from semnav.sim.lidar import add_people_to_profiles, canopy_pairs, grid_cells, range_samples
+from semnav.sim.lidar import canopy_pairs, range_samples
+from semnav.sim.march import ColumnMarch
 from semnav.sim.world import World
 
 F32 = NDArray[np.float32]
@@ -128,13 +130,8 @@ class CameraRenderer:
         self.pix_slice = pix_slice[self.order]
         self.pix_az = az[self.order]
         self.r = range_samples(0.1, self.max_range_m, sim.lidar_step_m)  # (S,)
-        self.row_base = (self.pix_slice * self.r.size).astype(np.int32)  # (N,) flat offset of the slice row
         self.inv_order = np.argsort(self.order)  # (N,) pixel -> sorted position
-        # Slice k owns sorted positions bounds[k] : bounds[k + 1] (slopes ascending inside).
-        self.bounds = np.searchsorted(self.pix_slice, np.arange(n_sl + 1)).tolist()
-        self.r32 = self.r.astype(np.float32)
-        self.inv_r = (1.0 / self.r).astype(np.float32)
-        self.dr32 = np.diff(self.r, append=self.r[-1]).astype(np.float32)
+        self._march = ColumnMarch(self.pix_slice, self.slope, n_sl)  # first solid hits, sorted order
         rng = np.random.default_rng(12345)
         self.tex_fine = _tiled_noise(rng, 1.0)
         self.tex_mid = _tiled_noise(rng, 4.0)
@@ -218,58 +215,12 @@ class CameraRenderer:
         z0 = float(world.ground_at(np.array([x, y]))) + float(self.centre[2])
         sl_az = yaw + self.az_mid + self.slice_rel  # (K,) world azimuth of each slice
         cw, sw = np.cos(sl_az), np.sin(sl_az)
-        r = self.r
-        res = world.resolution_m
-        hh, ww = world.shape
-        # Every sample (and so every hit) lies inside the world when the view disc does: no clipping.
-        r_max = float(r[-1])
-        inside = ox - r_max >= 0 and oy - r_max >= 0 and ox + r_max < ww * res and oy + r_max < hh * res
-        inv = 1.0 / res
-        fi = grid_cells(oy * inv, sw * inv, r)  # (K, S) row of each sample
-        fj = grid_cells(ox * inv, cw * inv, r)
-        if not inside:
-            np.clip(fi, 0, hh - 1, out=fi)
-            np.clip(fj, 0, ww - 1, out=fj)
-        flat = fi * np.int32(ww) + fj  # (K, S)
-        surf = world.surface_m.ravel()[flat]
-        person = add_people_to_profiles(world, t_s, ox, oy, cw, sw, r, surf, flat, self.max_range_m)
-        t = (surf - np.float32(z0)) * self.inv_r[None, :]  # (K, S) float32
-        cm = np.maximum.accumulate(t, axis=1)
-        idx = self._first_hits(cm)  # (N,)
-        n_s = r.size
-        # Per-pixel work only where something solid is hit (H pixels; the sky skips it).
-        hp = np.flatnonzero(idx < n_s)  # (H,) sorted positions
-        i_h = idx[hp]
-        prev = np.maximum(i_h - 1, 0)
-        f1 = self.row_base[hp] + i_h.astype(np.int32)  # (H,) flat (slice, sample) index of the hit sample
-        f0 = f1 - (i_h > 0)
-        t1 = t.ravel()[f1]
-        t0 = cm.ravel()[f0]
-        frac = np.clip((self.slope32[hp] - t0) / np.maximum(t1 - t0, np.float32(1e-6)), 0.0, 1.0)
-        frac[i_h == 0] = 1.0
-        r_h = self.r32[prev] + frac * self.dr32[prev]  # (H,) float32
-        surf_f = surf.ravel()
-        vert_h = (surf_f[f1] - surf_f[f0]) > 0.05
-        # Class of each hit: the cell under the refined ground point, or the face's own sample.
-        ps = self.pix_slice[hp]
-        gi = ((oy + sw[ps] * r_h) * inv).astype(np.int32)
-        gj = ((ox + cw[ps] * r_h) * inv).astype(np.int32)
-        if not inside:
-            np.clip(gi, 0, hh - 1, out=gi)
-            np.clip(gj, 0, ww - 1, out=gj)
-        cell = np.where(vert_h, flat.ravel()[f1], gi * np.int32(ww) + gj)
-        cls_h = world.cls.ravel()[cell]
-        if person.any():
-            cls_h = np.where(person.ravel()[f1], np.uint8(SimClass.PERSON), cls_h)
-        n = self.slope.size
-        r_hit = np.full(n, np.inf, dtype=np.float32)
-        r_hit[hp] = r_h
-        cls = np.full(n, SimClass.SKY, dtype=np.uint8)
-        cls[hp] = cls_h
-        vertical = np.zeros(n, dtype=bool)
-        vertical[hp] = vert_h
-        hit = np.zeros(n, dtype=bool)
-        hit[hp] = True
+        people = world.people_at(t_s)[0] if len(world.people) else np.zeros((0, 2))
+        r64, cls, vertical, _ = self._march.cast(
+            world, ox, oy, z0, cw, sw, self.r, people, miss_cls=SimClass.SKY
+        )
+        hit = np.isfinite(r64)
+        r_hit = r64.astype(np.float32)
         # Canopies (exact spheroids), only in each canopy's angular box.
         canopy = self._canopy(world, ox, oy, yaw, z0, r_hit)  # (N,) entry range, inf = none
         in_canopy = canopy < r_hit
@@ -281,19 +232,6 @@ class CameraRenderer:
         hit &= r_hit <= self.max_range_m
         cls[~hit] = SimClass.SKY
         return _Cast(cls, hit, vertical, r_hit, ox, oy, z0, yaw)
-
-    def _first_hits(self, cm: F32) -> NDArray[np.intp]:
-        """(N,) first sample of each pixel's slice profile `cm` (K, S) reaching its slope; S if none.
-
-        One `searchsorted` per slice on its own monotone row (no offsets or clipping needed).
-        """
-        out = np.empty(self.slope.size, dtype=np.intp)
-        b, slope = self.bounds, self.slope
-        for k in range(cm.shape[0]):
-            a, e = b[k], b[k + 1]
-            if a < e:
-                out[a:e] = np.searchsorted(cm[k], slope[a:e], side="left")
-        return out
 
     # ----------------------------------------------------------------------------------------------
     def _canopy(

@@ -1,11 +1,12 @@
-"""OS1-64-like spinning LiDAR, ray-cast against the 2.5-D world, vectorised with numpy.
+"""OS1-64-like spinning LiDAR, ray-cast against the 2.5-D world.
 
-The trick that makes a 64 x 1024 scan cheap: all beams of one column share one vertical plane, so
-the world is sampled once per column along a 2-D ray (``S`` range samples), and a beam of slope
-``m = tan(elevation)`` first hits the solid surface at the first sample where the running maximum
-of ``(surface - z_sensor) / r`` reaches ``m`` -- a `searchsorted` on a monotone array. Canopies
-(the floating layer) are tested only at the samples that have one. People are discs added to the
-column profiles. Cost: O(columns x samples) gathers + O(rays log samples).
+All beams of one column share one vertical plane, so the world is sampled once per column along a
+2-D ray (``S`` range samples), and a beam of slope ``m = tan(elevation)`` first hits the solid
+surface at the first sample where the running maximum of ``(surface - z_sensor) / r`` reaches
+``m``: `semnav.sim.march` answers all beams of a column in one compiled walk along its samples
+(people are discs raised into the column profiles there). Canopies (the floating layer) are
+intersected exactly, only for the beams inside each canopy's slope box. Cost: O(columns x samples)
+gathers, each column walked only as far as its highest beam can still hit something.
 
 Approximations, documented: the mount may be tilted (any rigid ``T_base_lidar``), but each column's
 beams are cast in the vertical plane of the column's base-frame azimuth, each with its own slope
@@ -23,7 +24,8 @@ from numpy.typing import NDArray
 
 from semnav.config.schema import LidarConfig, SimConfig
 from semnav.sim.classes import ClassTable, SimClass
-from semnav.sim.world import PERSON_HEIGHT_M, PERSON_RADIUS_M, World
+from semnav.sim.march import ColumnMarch
+from semnav.sim.world import World
 
 F32 = NDArray[np.float32]
 
@@ -79,11 +81,10 @@ class LidarSim:
             lidar.max_range_m if max_range_m is None else min(max_range_m, lidar.max_range_m)
         )
         self.r = range_samples(max(lidar.min_range_m, 0.05), self.max_range_m, sim.lidar_step_m)  # (S,)
-        self._search = RowSearch(
+        self._march = ColumnMarch(
             np.broadcast_to(np.arange(lidar.columns)[:, None], self.slope.shape), self.slope, lidar.columns
         )
         self._sec = np.sqrt(1.0 + self.slope**2)  # (C, B) 3-D range / horizontal range
-        self._inv_r = 1.0 / self.r  # (S,)
         self._cos_az = np.cos(self.col_az)
         self._sin_az = np.sin(self.col_az)
 
@@ -107,52 +108,10 @@ class LidarSim:
         z0 = ground0 + self.origin_base[2]  # sensor height in the world [m]
         cw = c * self._cos_az - s * self._sin_az  # (C,) column directions in the world
         sw = s * self._cos_az + c * self._sin_az
-        r = self.r  # (S,)
-        res = world.resolution_m
-        h, w = world.shape
-        # Every sample (and so every hit) lies inside the world when the scan disc does: no clipping.
-        inside = _disc_inside(world, ox, oy, float(r[-1]))
-        inv = 1.0 / res
-        ii = grid_cells(oy * inv, sw * inv, r)  # (C, S) row of each sample
-        jj = grid_cells(ox * inv, cw * inv, r)
-        if not inside:
-            np.clip(ii, 0, h - 1, out=ii)
-            np.clip(jj, 0, w - 1, out=jj)
-        flat = ii * np.int32(w) + jj  # (C, S)
-        surf = world.surface_m.ravel()[flat]  # (C, S)
-        person = add_people_to_profiles(world, t_s, ox, oy, cw, sw, self.r, surf, flat, self.max_range_m)
-        t = np.multiply(surf - z0, self._inv_r)  # (C, S) slope of each sample seen from the sensor
-        cm = np.maximum.accumulate(t, axis=1)
-        idx = self._search.first(cm)  # (C, B), S = no solid hit
-        n_s = r.size
-        n_c, n_b = idx.shape
-        # Per-ray work only on the rays that hit something solid (H of them, column-major order).
-        rays = np.flatnonzero(idx < n_s)  # (H,) ray index = col * B + beam
-        col_h = rays // n_b
-        i_h = idx.ravel()[rays]
-        # Refine the range: linear crossing of t(r) = slope between samples i-1 and i.
-        prev = np.maximum(i_h - 1, 0)
-        f1 = col_h * n_s + i_h  # (H,) flat (column, sample) index of the hit sample
-        f0 = f1 - (i_h > 0)
-        t1 = t.ravel()[f1]
-        t0 = np.where(i_h > 0, cm.ravel()[f0], t1 - 1.0)
-        frac = np.clip((self.slope.ravel()[rays] - t0) / np.maximum(t1 - t0, 1e-9), 0.0, 1.0)
-        frac = np.where(np.isfinite(frac), frac, 1.0)
-        r_prev = r[prev]
-        r_h = r_prev + frac * (r[i_h] - r_prev)  # i == 0: r[0] (prev == i)
-        surf_f = surf.ravel()
-        vert_h = (surf_f[f1] - surf_f[f0]) > 0.05  # hit a vertical face
-        cell = _hit_cells(world, ox, oy, cw[col_h], sw[col_h], r_h, flat.ravel()[f1], vert_h, clip=not inside)
-        cls_h = np.where(person.ravel()[f1], np.uint8(SimClass.PERSON), world.cls.ravel()[cell])
-        # Back to (C, B) arrays for the canopy pass; misses are at infinite range.
-        r_hit = np.full(n_c * n_b, np.inf)
-        r_hit[rays] = r_h
-        hit = np.zeros(n_c * n_b, dtype=bool)
-        hit[rays] = True
-        cls = np.zeros(n_c * n_b, dtype=np.uint8)
-        cls[rays] = cls_h
-        vertical = np.zeros(n_c * n_b, dtype=bool)
-        vertical[rays] = vert_h
+        people = world.people_at(t_s)[0] if len(world.people) else np.zeros((0, 2))
+        r_hit, cls, vertical, _ = self._march.cast(world, ox, oy, z0, cw, sw, self.r, people, miss_cls=0)
+        hit = np.isfinite(r_hit)
+        n_c, n_b = self.slope.shape
         r_hit, hit, cls, vertical = (a.reshape(n_c, n_b) for a in (r_hit, hit, cls, vertical))
         r_hit, hit, cls, vertical = self._canopy(world, ox, oy, yaw, z0, r_hit, hit, cls, vertical)
         return self._points(r_hit, hit, cls, vertical, z0 - ground0, rng)
@@ -249,127 +208,6 @@ class LidarSim:
             column=col.astype(np.uint16),
             range_m=rng3.astype(np.float32),
         )
-
-
-def add_people_to_profiles(
-    world: World,
-    t_s: float,
-    ox: float,
-    oy: float,
-    cw: NDArray[np.float64],
-    sw: NDArray[np.float64],
-    r: NDArray[np.float64],
-    surf: NDArray[np.float32],
-    flat: NDArray[np.int32],
-    max_range_m: float,
-) -> NDArray[np.bool_]:
-    """Raise the (C, S) column profiles inside every person's disc in place; returns the person mask."""
-    mask = np.zeros(surf.shape, dtype=bool)
-    if len(world.people) == 0:
-        return mask
-    pos, _ = world.people_at(t_s)
-    for px, py in pos:
-        dx, dy = float(px) - ox, float(py) - oy
-        if dx * dx + dy * dy > (max_range_m + PERSON_RADIUS_M) ** 2:
-            continue
-        along = cw * dx + sw * dy  # (C,)
-        perp2 = (cw * dy - sw * dx) ** 2
-        cols = np.flatnonzero((perp2 < PERSON_RADIUS_M**2) & (along > 0))
-        if cols.size == 0:
-            continue
-        half = np.sqrt(PERSON_RADIUS_M**2 - perp2[cols])
-        inside = (r[None, :] >= (along[cols] - half)[:, None]) & (r[None, :] <= (along[cols] + half)[:, None])
-        g = world.ground_m.ravel()[flat[cols]]
-        sub = surf[cols]
-        surf[cols] = np.where(inside, np.maximum(sub, g + PERSON_HEIGHT_M), sub)
-        mask[cols] |= inside
-    return mask
-
-
-def _hit_cells(
-    world: World,
-    ox: float,
-    oy: float,
-    cw: NDArray[np.floating],
-    sw: NDArray[np.floating],
-    r_hit: NDArray[np.floating],
-    sample_cell: NDArray[np.integer],
-    vertical: NDArray[np.bool_],
-    clip: bool = True,
-) -> NDArray[np.integer]:
-    """Flat cell of each hit: the refined ground point, or the face's own sample for a vertical hit.
-
-    `clip=False` only when every hit is known to lie inside the world (see `_disc_inside`).
-    """
-    res = world.resolution_m
-    h, w = world.shape
-    i = ((oy + sw * r_hit) * (1.0 / res)).astype(np.int32)
-    j = ((ox + cw * r_hit) * (1.0 / res)).astype(np.int32)
-    if clip:
-        np.clip(i, 0, h - 1, out=i)
-        np.clip(j, 0, w - 1, out=j)
-    return np.where(vertical, sample_cell, i * np.int32(w) + j)
-
-
-def grid_cells(o: float, d: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.int32]:
-    """(C, S) int32 ``o + d[c] * r[s]`` truncated: a grid coordinate of every column sample."""
-    p = np.multiply.outer(d, r)
-    p += o
-    return p.astype(np.int32)
-
-
-def _disc_inside(world: World, ox: float, oy: float, radius_m: float) -> bool:
-    """Whether the disc of `radius_m` around (ox, oy) lies inside the world, one cell of margin."""
-    res = world.resolution_m
-    sx, sy = world.size_m
-    m = radius_m + res
-    return ox - m >= 0.0 and oy - m >= 0.0 and ox + m < sx and oy + m < sy
-
-
-class RowSearch:
-    """First sample where a monotone profile row reaches each ray's slope, for fixed rays.
-
-    Ray k belongs to row ``rows[k]`` and has slope ``slope[k]``. The rows are laid end to end in
-    one monotone array, each shifted past the end of the one before (``off[c]``, from the rows'
-    first and last values), and the queries shifted alike, so `first(cm)` is one `searchsorted`.
-    """
-
-    def __init__(self, rows: NDArray[np.intp], slope: NDArray[np.float64], n_rows: int) -> None:
-        self.rows = np.ascontiguousarray(rows)
-        self.slope = np.ascontiguousarray(slope, dtype=np.float64)
-        self.n_rows = n_rows
-        self.shape = slope.shape
-        self._slope_min = float(self.slope.min())
-        self._slope_max = float(self.slope.max())
-        # Queries in ascending (row, slope) order: numpy's search then narrows from the last answer.
-        flat_rows, flat_slope = self.rows.ravel(), self.slope.ravel()
-        self._perm = np.lexsort((flat_slope, flat_rows))  # sorted position -> ray
-        self._q_rows = flat_rows[self._perm]
-        self._q_slope = flat_slope[self._perm]
-        self._n_s = -1
-        self._row_start = np.zeros(self._q_rows.shape, dtype=np.intp)
-
-    def first(self, cm: NDArray[np.floating]) -> NDArray[np.intp]:
-        """(shape) first sample index with cm[row] >= slope; S (= cm.shape[1]) if none."""
-        n_s = cm.shape[1]
-        # Row c spans [cm[c, 0], cm[c, -1]]; shift it by off[c] so it starts 1 above where row c-1
-        # ends (and above every slope of row c-1). Shifts change no answer: a ray of row c can
-        # only land inside row c's keys, or at the end of the row (no hit).
-        lo = np.minimum(cm[:, 0], self._slope_min)
-        hi = np.maximum(cm[:, -1], self._slope_max)
-        gap = np.empty(self.n_rows)
-        gap[0] = -lo[0]
-        gap[1:] = hi[:-1] - lo[1:] + 1.0
-        off = np.cumsum(gap)  # (R,)
-        keys = cm + off[:, None]
-        pos = np.searchsorted(keys.ravel(), self._q_slope + off[self._q_rows], side="left")
-        if self._n_s != n_s:
-            self._n_s, self._row_start = n_s, self._q_rows * n_s
-        pos -= self._row_start
-        np.minimum(pos, n_s, out=pos)
-        out = np.empty(pos.size, dtype=np.intp)
-        out[self._perm] = pos
-        return out.reshape(self.shape)
 
 
 def canopy_pairs(
