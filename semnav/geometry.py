@@ -27,20 +27,28 @@ class Pose2D:
         p = np.asarray(points_odom, dtype=np.float64)
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
         dx, dy = p[..., 0] - self.x_m, p[..., 1] - self.y_m
-        return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+        out = np.empty((*p.shape[:-1], 2))
+        out[..., 0] = c * dx + s * dy
+        out[..., 1] = c * dy - s * dx
+        return out
 
     def to_odom(self, points_base: ArrayLike) -> NDArray[np.float64]:
         """Base-frame points (..., 2) into the odometry frame."""
         p = np.asarray(points_base, dtype=np.float64)
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
-        return np.stack(
-            [self.x_m + c * p[..., 0] - s * p[..., 1], self.y_m + s * p[..., 0] + c * p[..., 1]], axis=-1
-        )
+        x, y = p[..., 0], p[..., 1]
+        out = np.empty((*p.shape[:-1], 2))
+        out[..., 0] = self.x_m + c * x - s * y
+        out[..., 1] = self.y_m + s * x + c * y
+        return out
 
     def relative_to(self, other: Pose2D) -> Pose2D:
         """This pose expressed in `other`'s base frame."""
-        (x, y) = other.to_base([self.x_m, self.y_m])
-        return Pose2D(float(x), float(y), wrap_angle(self.yaw_rad - other.yaw_rad))
+        c, s = math.cos(other.yaw_rad), math.sin(other.yaw_rad)
+        dx, dy = self.x_m - other.x_m, self.y_m - other.y_m  # `to_base`'s arithmetic, on scalars
+        return Pose2D(
+            float(c * dx + s * dy), float(c * dy - s * dx), wrap_angle(self.yaw_rad - other.yaw_rad)
+        )
 
     def matrix3(self) -> NDArray[np.float64]:
         """Homogeneous 3x3 odom <- base transform."""
@@ -81,7 +89,7 @@ def finite_rows(points: NDArray[np.number], n_cols: int | None = None) -> NDArra
     if p.dtype not in (np.float32, np.float64):
         return np.isfinite(p[:, :n]).all(axis=1)
     out = np.empty(p.shape[0], dtype=np.bool_)
-    _finite_rows_kernel(p, n, out)
+    _finite_rows_kernel(np.ascontiguousarray(p), n, out)
     return out
 
 
@@ -105,8 +113,7 @@ def transform_points3(points: NDArray[np.floating], T: NDArray[np.floating]) -> 
         raise ValueError(f"points: expected shape (N, >=3), got {p.shape}")
     T32 = np.asarray(T, dtype=np.float32)
     out = np.empty(p.shape, dtype=np.float32)
-    if p.dtype != np.float32:
-        p = p.astype(np.float32)
+    p = np.ascontiguousarray(p, dtype=np.float32)
     _transform_kernel(p, np.ascontiguousarray(T32[:3, :3]), np.ascontiguousarray(T32[:3, 3]), out)
     return out
 

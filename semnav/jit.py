@@ -1,8 +1,10 @@
 """Numba-compiled kernels: one decorator and a warm-up.
 
-The per-sample and per-point loops of the collision filter (semnav.selection.collision) and of the
-voxeliser (semnav.data.voxel) are compiled with numba: one pass over the data, no temporaries, the
-GIL released. Compiled code is cached on disk (``__pycache__`` next to the module, or
+The per-sample and per-point loops are compiled with numba: the collision filter
+(semnav.selection.collision), the voxeliser (semnav.data.voxel), the observation task's scan passes
+(semnav.geometry, semnav.selection.elevation, semnav.control.obstacles), the local planner's
+rollouts and clearance look-ups (semnav.control), and the simulator's ray casts (semnav.sim.march,
+semnav.sim.lidar, semnav.sim.robot): one pass over the data, no temporaries, the GIL released. Compiled code is cached on disk (``__pycache__`` next to the module, or
 ``NUMBA_CACHE_DIR``; deploy/semnav.service points it at /var/cache/semnav/numba). Where no cache
 directory is writable, the kernels still work and are compiled once per process instead.
 
@@ -32,9 +34,13 @@ def warm_up() -> None:
     """Compile (or load from the cache) every kernel, on tiny inputs of the runtime's dtypes."""
     import numpy as np
 
-    from semnav.config.schema import CollisionConfig
+    from semnav.config.schema import CollisionConfig, ElevationConfig, PlannerConfig, RobotConfig
+    from semnav.control.dwa import DWAPlanner
+    from semnav.control.obstacles import obstacle_map_from_heights, remember_obstacles
     from semnav.data.voxel import voxel_indices
+    from semnav.geometry import Pose2D, finite_rows, transform_points3
     from semnav.selection.collision import FootprintMap, collision_filter
+    from semnav.selection.elevation import build_elevation_map
 
     rng = np.random.default_rng(0)
     # The runtime's clouds are float32 (semnav.geometry.transform_points3); a wild one takes the
@@ -44,3 +50,15 @@ def warm_up() -> None:
     voxel_indices(np.array([[0, 0, 0, 0], [1e12, -1e12, 1e9, 0]], np.float32), 0.15, 4, rng)
     fmap = FootprintMap(np.zeros((4, 4), np.float32), (0.0, -0.2), 0.1, 0.1, 1)
     collision_filter(np.zeros((1, 2, 2)), fmap, CollisionConfig())
+    # The observation task's scan passes and the 50 Hz local planners' clearance look-ups.
+    cloud = rng.uniform(-1, 1, (8, 4)).astype(np.float32)
+    finite_rows(cloud)
+    finite_rows(cloud, 3)
+    moved = transform_points3(cloud, np.eye(4))
+    emap = build_elevation_map(moved, ElevationConfig(), 0.5)
+    x0, y0 = emap.origin_m
+    om = obstacle_map_from_heights(emap.height_m, x0, y0, emap.resolution_m, Pose2D(0.0, 0.0, 0.0))
+    om = remember_obstacles(
+        om, emap.height_m, remember_obstacles(om, emap.height_m, None, 0.0, 1.0), 0.1, 1.0
+    )
+    DWAPlanner(PlannerConfig(), RobotConfig()).plan(Pose2D(0.0, 0.0, 0.0), 0.0, 0.0, np.array([1.0, 0.0]), om)

@@ -18,12 +18,20 @@ def test_njit_falls_back_to_no_cache_when_none_can_be_written() -> None:
 
 
 def test_warm_up_compiles_every_kernel() -> None:
+    from semnav import geometry
+    from semnav.control import dwa, obstacles
     from semnav.data import voxel
-    from semnav.selection import collision
+    from semnav.selection import collision, elevation
 
     warm_up()
     kernels = [
         collision._filter_kernel,
+        geometry._finite_rows_kernel,
+        geometry._transform_kernel,
+        elevation._max_per_cell,
+        obstacles._carry_obstacles,
+        obstacles._clearance_kernel,
+        dwa._arcs,
         voxel._valid_rows,
         voxel._packed,
         voxel._first_of_runs,

@@ -56,6 +56,14 @@ class ControlTask(Task):
         self._recovery_yaw0 = 0.0
         self._recovery_turned = 0.0
         self._last_yaw: float | None = None
+        # The points ahead of the footprint's front edge that `_obstacle_ahead` checks (base frame).
+        half = 0.5 * cfg.robot.footprint_m
+        gx, gy = np.meshgrid(
+            np.linspace(half, half + cfg.safety.stop_distance_m, 6),
+            np.linspace(-half * 0.8, half * 0.8, 5),
+            indexing="ij",
+        )
+        self._ahead = np.stack([gx.ravel(), gy.ravel()], axis=-1)  # (30, 2)
 
     def step(self, now: float) -> None:
         dt = 1.0 / self.rate_hz if self._last_t is None else min(max(now - self._last_t, 1e-4), 0.2)
@@ -130,13 +138,8 @@ class ControlTask(Task):
 
     def _obstacle_ahead(self, pose: Pose2D, elev: ElevationState) -> bool:
         """An obstacle cell within the stop distance ahead of the footprint's front edge."""
-        half = 0.5 * self.cfg.robot.footprint_m
-        xs = np.linspace(half, half + self.cfg.safety.stop_distance_m, 6)
-        ys = np.linspace(-half * 0.8, half * 0.8, 5)
-        gx, gy = np.meshgrid(xs, ys, indexing="ij")
-        pts = np.stack([gx.ravel(), gy.ravel()], axis=-1)
         om = elev.obstacles
-        return bool((om.clearance_at(om.pose.to_base(pose.to_odom(pts))) < om.resolution_m * 0.5).any())
+        return bool((om.clearance_from_pose(pose, self._ahead) < om.resolution_m * 0.5).any())
 
     @property
     def recovery_active(self) -> bool:

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from semnav.config.schema import PlannerConfig, RobotConfig
 from semnav.control.obstacles import ObstacleMap
 from semnav.geometry import Pose2D
+from semnav.jit import njit
 
 
 @dataclass(frozen=True)
@@ -25,6 +26,21 @@ class LocalCommand:
     v_mps: float
     w_radps: float
     blocked: bool = False  # no admissible velocity: stop
+
+
+@njit
+def _arcs(v, w, t, out):  # pragma: no cover - compiled
+    """Constant-(v, w) motion from the origin: x = v/w sin(w t), y = v/w (1 - cos(w t)), yaw = w t."""
+    for i in range(v.shape[0]):
+        for k in range(t.shape[0]):
+            yaw = w[i] * t[k]
+            if abs(w[i]) < 1e-6:
+                out[i, k, 0] = v[i] * t[k]
+                out[i, k, 1] = 0.0
+            else:
+                out[i, k, 0] = v[i] / w[i] * math.sin(yaw)
+                out[i, k, 1] = v[i] / w[i] * (1.0 - math.cos(yaw))
+            out[i, k, 2] = yaw
 
 
 class DWAPlanner:
@@ -35,6 +51,7 @@ class DWAPlanner:
         self.robot = robot
         self.window_s = window_s
         self.steps = steps
+        self._t = np.linspace(planner.dwa.horizon_s / steps, planner.dwa.horizon_s, steps)  # (steps,) [s]
 
     def _window(self, v0: float, w0: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         r, d = self.robot, self.cfg.dwa
@@ -44,18 +61,13 @@ class DWAPlanner:
         w_lo = max(-r.max_yaw_rate_radps, w0 - r.max_yaw_accel_radps2 * self.window_s)
         v = np.linspace(v_lo, max(v_lo, v_hi), d.v_samples)
         w = np.linspace(w_lo, max(w_lo, w_hi), d.w_samples)
-        vv, ww = np.meshgrid(v, w, indexing="ij")
-        return vv.ravel(), ww.ravel()
+        return np.repeat(v, w.size), np.tile(w, v.size)  # every (v, w) pair, v-major
 
     def rollouts(self, v: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.float64]:
         """(S,) velocities -> (S, steps, 3) x, y, yaw in the current base frame (exact arcs)."""
-        t = np.linspace(self.cfg.dwa.horizon_s / self.steps, self.cfg.dwa.horizon_s, self.steps)  # (steps,)
-        yaw = w[:, None] * t[None, :]  # (S, steps)
-        small = np.abs(w) < 1e-6
-        w_safe = np.where(small, 1.0, w)[:, None]
-        x = np.where(small[:, None], v[:, None] * t, v[:, None] / w_safe * np.sin(yaw))
-        y = np.where(small[:, None], 0.0, v[:, None] / w_safe * (1.0 - np.cos(yaw)))
-        return np.stack([x, y, yaw], axis=-1)
+        out = np.empty((v.size, self.steps, 3))
+        _arcs(np.ascontiguousarray(v, np.float64), np.ascontiguousarray(w, np.float64), self._t, out)
+        return out
 
     def plan(
         self,
@@ -78,8 +90,7 @@ class DWAPlanner:
             self.cfg.dwa.horizon_s * self.cfg.cruise_speed_mps, 1e-3
         )
         if obstacles is not None:
-            pts = pose.to_odom(traj[..., :2])  # (S, steps, 2) in odom
-            clr = obstacles.clearance_at(obstacles.pose.to_base(pts)).min(axis=1)  # (S,)
+            clr = obstacles.clearance_from_pose(pose, traj[..., :2]).min(axis=1)  # (S,)
         else:
             clr = np.full(v.shape, 1e3)
         margin = 0.5 * self.robot.footprint_m + self.cfg.clearance_m
@@ -87,14 +98,14 @@ class DWAPlanner:
         if obstacles is not None and not admissible.any():
             # Already inside the soft margin (e.g. at a corner): admit what keeps the clearance it
             # has, still clear of the footprint's half-diagonal, so the robot can leave the corner.
-            here = float(obstacles.clearance_at(obstacles.pose.to_base(pose.to_odom(np.zeros((1, 2)))))[0])
+            here = float(obstacles.clearance_from_pose(pose, np.zeros((1, 2)))[0])
             hard = 0.5 * math.sqrt(2.0) * self.robot.footprint_m + 0.1  # + one cell of map error
             admissible = (clr >= min(here, margin) - 0.02) & (clr > hard)
             if not admissible.any():
                 # Closer than even that (the robot was carried there, or the obstacle was only
                 # recognised now): admit what never comes closer and ends farther away, so it
                 # backs off the obstacle instead of standing there for good.
-                end_clr = obstacles.clearance_at(obstacles.pose.to_base(pts[:, -1]))
+                end_clr = obstacles.clearance_from_pose(pose, traj[:, -1, :2])
                 admissible = (clr >= here - 0.02) & (end_clr > here + 0.02)
         # Slower samples are safe longer: also admit stopping in place when nothing else is.
         clear_term = 1.0 / np.maximum(clr - margin, 0.05)

@@ -8,13 +8,16 @@ sees. `clearance_m` is the distance from each cell to the nearest obstacle cell.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from semnav.geometry import Pose2D
+from semnav.jit import njit
 
 #: Height change across a 3x3 neighbourhood that makes an obstacle cell [m].
 STEP_M = 0.25
@@ -23,13 +26,17 @@ STEP_M = 0.25
 @dataclass(frozen=True)
 class ObstacleMap:
     obstacle: NDArray[np.bool_]  # (H, W), row = x index, col = y index (the elevation map's layout)
-    clearance_m: NDArray[np.float32]  # (H, W) distance to the nearest obstacle cell [m]
     x_min_m: float
     y_min_m: float
     resolution_m: float
     pose: Pose2D  # odom pose of the base frame the map is in
     seen_s: NDArray[np.float32] | None = None  # (H, W) when each obstacle cell was last seen; -inf: free
     top_m: NDArray[np.float32] | None = None  # (H, W) obstacle top seen at each obstacle cell [m]; NaN: free
+
+    @cached_property
+    def clearance_m(self) -> NDArray[np.float32]:
+        """(H, W) distance to the nearest obstacle cell [m]; computed once, on first use."""
+        return clearance_from(self.obstacle, self.resolution_m)
 
     def clearance_at(self, xy_base: NDArray[np.floating]) -> NDArray[np.float32]:
         """Clearance [m] at base-frame points (..., 2) of `self.pose`; off the map counts as clear."""
@@ -40,6 +47,43 @@ class ObstacleMap:
         out = np.full(ix.shape, np.float32(1e3), dtype=np.float32)
         out[inside] = self.clearance_m[ix[inside], iy[inside]]
         return out
+
+    def clearance_from_pose(self, pose: Pose2D, xy: NDArray[np.floating]) -> NDArray[np.float32]:
+        """Clearance [m] at points (..., 2) given in the base frame of odom `pose`, not the map's.
+
+        ``clearance_at(self.pose.to_base(pose.to_odom(xy)))`` in one compiled pass (up to
+        rounding): the 50 Hz local planner asks this for every rollout sample.
+        """
+        p = np.ascontiguousarray(xy, dtype=np.float64)
+        rel = pose.relative_to(self.pose)
+        out = np.empty(p.shape[:-1], dtype=np.float32)
+        _clearance_kernel(
+            p.reshape(-1, 2),
+            math.cos(rel.yaw_rad),
+            math.sin(rel.yaw_rad),
+            rel.x_m,
+            rel.y_m,
+            self.clearance_m,
+            self.x_min_m,
+            self.y_min_m,
+            1.0 / self.resolution_m,
+            out.reshape(-1),
+        )
+        return out
+
+
+@njit
+def _clearance_kernel(p, c, s, tx, ty, clearance, x_min, y_min, inv_res, out):  # pragma: no cover
+    h, w = clearance.shape
+    for k in range(p.shape[0]):
+        x = tx + c * p[k, 0] - s * p[k, 1]
+        y = ty + s * p[k, 0] + c * p[k, 1]
+        fx = math.floor((x - x_min) * inv_res)
+        fy = math.floor((y - y_min) * inv_res)
+        if 0 <= fx < h and 0 <= fy < w:
+            out[k] = clearance[int(fx), int(fy)]
+        else:
+            out[k] = 1e3  # off the map counts as clear
 
 
 def clearance_from(obstacle: NDArray[np.bool_], resolution_m: float) -> NDArray[np.float32]:
@@ -56,9 +100,10 @@ def with_obstacles(
     seen_s: NDArray[np.float32],
     top_m: NDArray[np.float32] | None = None,
 ) -> ObstacleMap:
-    """The same grid with another obstacle mask (and its clearance recomputed)."""
-    clearance = clearance_from(obstacle, m.resolution_m)
-    return replace(m, obstacle=obstacle, clearance_m=clearance, seen_s=seen_s, top_m=top_m)
+    """The same grid with another obstacle mask, its clearance computed now (off the 50 Hz loop)."""
+    out = replace(m, obstacle=obstacle, seen_s=seen_s, top_m=top_m)
+    _ = out.clearance_m
+    return out
 
 
 def obstacle_map_from_heights(
@@ -77,9 +122,56 @@ def obstacle_map_from_heights(
     lo = cv2.erode(np.where(known, h, 1e4).astype(np.float32), kernel)
     obstacle = known & (hi - lo > step_m) & (hi > -1e3) & (lo < 1e3)
     top = np.where(obstacle, hi, np.float32(np.nan)).astype(np.float32)  # the step's upper side
-    return ObstacleMap(
-        obstacle, clearance_from(obstacle, resolution_m), x_min_m, y_min_m, resolution_m, pose, top_m=top
-    )
+    return ObstacleMap(obstacle, x_min_m, y_min_m, resolution_m, pose, top_m=top)  # clearance on first use
+
+
+@njit
+def _carry_obstacles(
+    obstacle,  # (h, w) old mask
+    seen_s,  # (h, w) old last-seen times
+    old_top,  # (h, w) old tops, NaN = none
+    x_min,
+    y_min,
+    res,
+    c,  # old base frame -> new base frame: rotation (c, s), translation (tx, ty)
+    s,
+    tx,
+    ty,
+    nx_min,
+    ny_min,
+    inv_res,
+    scan_h,  # (H, W) the newest scan's own heights, NaN = no return
+    now,
+    oldest,
+    step_m,
+    seen,  # (H, W) out: last-seen time, max over everything that lands in a cell
+    top,  # (H, W) out: top, fmax over the same
+):  # pragma: no cover - compiled
+    """`remember_obstacles`' per-cell pass: move each remembered obstacle cell into the new grid."""
+    h, w = obstacle.shape
+    nh, nw = seen.shape
+    for i in range(h):
+        for j in range(w):
+            if not obstacle[i, j] or not seen_s[i, j] >= oldest:
+                continue
+            px = x_min + (i + 0.5) * res
+            py = y_min + (j + 0.5) * res
+            fx = math.floor((tx + c * px - s * py - nx_min) * inv_res)
+            fy = math.floor((ty + s * px + c * py - ny_min) * inv_res)
+            if not (0 <= fx < nh and 0 <= fy < nw):
+                continue
+            jx, jy = int(fx), int(fy)
+            t = seen_s[i, j]
+            z_top = old_top[i, j]
+            h_now = scan_h[jx, jy]
+            if np.isfinite(h_now):
+                if not h_now >= z_top - step_m:  # seen lower than its top (or no top known): free
+                    continue
+                t, z_top = now, h_now  # still there: seen now, at its height now
+            if t > seen[jx, jy]:
+                seen[jx, jy] = t
+            if np.isnan(top[jx, jy]) or z_top > top[jx, jy]:  # fmax: a NaN side takes the other
+                top[jx, jy] = z_top
 
 
 def remember_obstacles(
@@ -104,27 +196,28 @@ def remember_obstacles(
     seen = np.where(new.obstacle, np.float32(now), np.float32(-np.inf)).astype(np.float32)
     top = new.top_m.copy() if new.top_m is not None else np.full(new.obstacle.shape, np.nan, np.float32)
     if old is not None and old.seen_s is not None and memory_s > 0:
-        ix, iy = np.nonzero(old.obstacle & (old.seen_s >= now - memory_s))
-        if ix.size:
-            r = old.resolution_m
-            centres = np.stack([old.x_min_m + (ix + 0.5) * r, old.y_min_m + (iy + 0.5) * r], axis=1)
-            xy = new.pose.to_base(old.pose.to_odom(centres))
-            jx = np.floor((xy[:, 0] - new.x_min_m) / new.resolution_m).astype(np.int64)
-            jy = np.floor((xy[:, 1] - new.y_min_m) / new.resolution_m).astype(np.int64)
-            h, w = new.obstacle.shape
-            ok = (jx >= 0) & (jx < h) & (jy >= 0) & (jy < w)
-            jx, jy, t = jx[ok], jy[ok], old.seen_s[ix[ok], iy[ok]]
-            old_top = (
-                old.top_m[ix[ok], iy[ok]] if old.top_m is not None else np.full(t.shape, np.nan, np.float32)
-            )
-            h_now = scan_h[jx, jy]
-            unseen = ~np.isfinite(h_now)
-            still = ~unseen & (h_now >= old_top - np.float32(step_m))  # False where old_top is NaN
-            keep = unseen | still
-            t = np.where(still, np.float32(now), t)
-            jx, jy, t = jx[keep], jy[keep], t[keep]
-            new_top = np.where(still, h_now, old_top)[keep]
-            seen[jx, jy] = np.maximum(seen[jx, jy], t)
-            top[jx, jy] = np.fmax(top[jx, jy], new_top)
+        rel = old.pose.relative_to(new.pose)  # the old base frame in the new one
+        old_top = old.top_m if old.top_m is not None else np.full(old.obstacle.shape, np.nan, np.float32)
+        _carry_obstacles(
+            old.obstacle,
+            old.seen_s,
+            old_top,
+            old.x_min_m,
+            old.y_min_m,
+            old.resolution_m,
+            math.cos(rel.yaw_rad),
+            math.sin(rel.yaw_rad),
+            rel.x_m,
+            rel.y_m,
+            new.x_min_m,
+            new.y_min_m,
+            1.0 / new.resolution_m,
+            scan_h,
+            np.float32(now),
+            np.float32(now - memory_s),
+            np.float32(step_m),
+            seen,
+            top,
+        )
     obstacle = np.isfinite(seen)
     return with_obstacles(new, obstacle, seen, top)  # top is NaN wherever the cell is free

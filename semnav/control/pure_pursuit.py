@@ -53,7 +53,7 @@ class PurePursuitPlanner:
             )
             xs = np.linspace(0.0, stop_d + 0.5 * self.robot.footprint_m, 12)
             corridor = np.stack([xs, np.zeros_like(xs)], axis=-1)
-            clr = obstacles.clearance_at(obstacles.pose.to_base(pose.to_odom(corridor)))
+            clr = obstacles.clearance_from_pose(pose, corridor)
             if float(clr.min()) < 0.5 * self.robot.footprint_m:
                 return LocalCommand(0.0, 0.0, blocked=True)
         return LocalCommand(v, w)

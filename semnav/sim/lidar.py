@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semnav.config.schema import LidarConfig, SimConfig
+from semnav.jit import njit
 from semnav.sim.classes import ClassTable, SimClass
 from semnav.sim.march import ColumnMarch
 from semnav.sim.world import World
@@ -59,6 +60,7 @@ class LidarSim:
     def __init__(self, lidar: LidarConfig, sim: SimConfig, max_range_m: float | None = None) -> None:
         self.cfg = lidar
         self.table = ClassTable(sim)
+        self._reflectivity = self.table.reflectivity.astype(np.float64)  # (classes,)
         T = np.asarray(lidar.T_base_lidar, dtype=np.float64)
         self.origin_base = T[:3, 3].copy()  # (3,) sensor position in the base frame [m]
         half = np.deg2rad(lidar.vertical_fov_deg) / 2
@@ -182,32 +184,93 @@ class LidarSim:
         flat = np.flatnonzero(keep)  # (N,) ray index = col * B + beam
         if rng is not None and cfg.dropout > 0:
             flat = flat[rng.random(flat.size) >= cfg.dropout]
-        col, beam = np.divmod(flat, self.slope.shape[1])
-        sec = sec_all.ravel()[flat]
-        rng3 = r3.ravel()[flat]  # (N,) 3-D range
-        if rng is not None and cfg.range_noise_m > 0:
-            rng3 = rng3 + rng.normal(0.0, cfg.range_noise_m, rng3.shape)
-        rh = rng3 / sec
-        mm = self.slope.ravel()[flat]
-        x = self.origin_base[0] + rh * self._cos_az[col]
-        y = self.origin_base[1] + rh * self._sin_az[col]
-        z = z_sensor_base + rh * mm
-        c = cls.ravel()[flat]
-        # Intensity: reflectivity x incidence x a gentle range fall-off.
-        cos_inc = np.where(vertical.ravel()[flat], 1.0, np.abs(mm)) / sec
-        inten = self.table.reflectivity[c] * (0.35 + 0.65 * cos_inc) * (1.0 - 0.4 * rh / self.max_range_m)
-        if rng is not None:
-            inten = inten + rng.normal(0.0, 0.02, inten.shape)
-        pts = np.empty((flat.size, 4), dtype=np.float32)
-        pts[:, 0], pts[:, 1], pts[:, 2] = x, y, z
-        pts[:, 3] = np.clip(inten, 0.0, 1.0)
-        return LidarScan(
-            points=pts,
-            classes=c.astype(np.uint8),
-            ring=beam.astype(np.uint16),
-            column=col.astype(np.uint16),
-            range_m=rng3.astype(np.float32),
+        n = flat.size
+        range_noise = (
+            rng.normal(0.0, cfg.range_noise_m, n)
+            if rng is not None and cfg.range_noise_m > 0
+            else np.zeros(0)
         )
+        inten_noise = rng.normal(0.0, 0.02, n) if rng is not None else np.zeros(0)
+        pts = np.empty((n, 4), dtype=np.float32)
+        classes = np.empty(n, dtype=np.uint8)
+        ring = np.empty(n, dtype=np.uint16)
+        column = np.empty(n, dtype=np.uint16)
+        range_m = np.empty(n, dtype=np.float32)
+        _points_kernel(
+            flat,
+            r3.ravel(),
+            sec_all.ravel(),
+            self.slope.ravel(),
+            self._cos_az,
+            self._sin_az,
+            self.slope.shape[1],
+            float(self.origin_base[0]),
+            float(self.origin_base[1]),
+            float(z_sensor_base),
+            vertical.ravel(),
+            cls.ravel(),
+            self._reflectivity,
+            self.max_range_m,
+            range_noise,
+            inten_noise,
+            pts,
+            classes,
+            ring,
+            column,
+            range_m,
+        )
+        return LidarScan(points=pts, classes=classes, ring=ring, column=column, range_m=range_m)
+
+
+@njit
+def _points_kernel(
+    flat,
+    r3,
+    sec,
+    slope,
+    cos_az,
+    sin_az,
+    n_b,
+    ox,
+    oy,
+    z_sensor,
+    vertical,
+    cls,
+    reflectivity,
+    max_range_m,
+    range_noise,
+    inten_noise,
+    pts,
+    classes,
+    ring,
+    column,
+    range_m,
+):  # pragma: no cover - compiled
+    """Returns of the kept rays `flat` (ray = col * B + beam) as base-frame points with intensity.
+
+    Intensity: reflectivity x incidence x a gentle range fall-off, plus noise, clipped to [0, 1].
+    """
+    for k in range(flat.shape[0]):
+        f = flat[k]
+        col = f // n_b
+        rng3 = r3[f]
+        if range_noise.shape[0] > 0:
+            rng3 = rng3 + range_noise[k]
+        rh = rng3 / sec[f]
+        m = slope[f]
+        pts[k, 0] = ox + rh * cos_az[col]
+        pts[k, 1] = oy + rh * sin_az[col]
+        pts[k, 2] = z_sensor + rh * m
+        c = cls[f]
+        cos_inc = (1.0 if vertical[f] else abs(m)) / sec[f]
+        inten = reflectivity[c] * (0.35 + 0.65 * cos_inc) * (1.0 - 0.4 * rh / max_range_m)
+        if inten_noise.shape[0] > 0:
+            inten = inten + inten_noise[k]
+        pts[k, 3] = min(max(inten, 0.0), 1.0)
+        classes[k] = c
+        ring[k] = f - col * n_b
+        column[k] = col
+        range_m[k] = rng3
 
 
 def canopy_pairs(

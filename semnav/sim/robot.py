@@ -6,9 +6,9 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from numpy.typing import NDArray
 
 from semnav.config.schema import OdometryNoise, RobotConfig
+from semnav.jit import njit
 from semnav.sim.classes import ClassTable
 from semnav.sim.world import PERSON_RADIUS_M, World
 
@@ -91,6 +91,22 @@ class Odometry:
         return self.state
 
 
+@njit
+def _touches_strict(offsets, x, y, c, s, res, cls, strict):  # pragma: no cover - compiled
+    """Whether a footprint sample (robot-frame `offsets`) lies off the world or on a strict cell."""
+    h, w = cls.shape
+    for k in range(offsets.shape[0]):
+        px = x + c * offsets[k, 0] - s * offsets[k, 1]
+        py = y + s * offsets[k, 0] + c * offsets[k, 1]
+        j = math.floor(px / res)
+        i = math.floor(py / res)
+        if not (0 <= i < h and 0 <= j < w):
+            return True
+        if strict[cls[int(i), int(j)]]:
+            return True
+    return False
+
+
 class Footprint:
     """Square footprint of side d_foot; `hits(world, pose)` says whether it touches a strict cell."""
 
@@ -101,25 +117,16 @@ class Footprint:
         gx, gy = np.meshgrid(u, u)
         self.offsets = np.stack([gx.ravel(), gy.ravel()], axis=1)  # (K, 2) robot frame [m]
 
-    def cells_world(self, pose: tuple[float, float, float]) -> NDArray[np.float64]:
-        x, y, yaw = pose
-        c, s = math.cos(yaw), math.sin(yaw)
-        o = self.offsets
-        return np.stack([x + c * o[:, 0] - s * o[:, 1], y + s * o[:, 0] + c * o[:, 1]], axis=1)
-
     def hits(
         self, world: World, table: ClassTable, pose: tuple[float, float, float], t_s: float = 0.0
     ) -> bool:
-        pts = self.cells_world(pose)
-        i, j, inside = world.cell_index(pts)
-        if not inside.all():
-            return True  # leaving the world counts as a collision
-        if table.strict[world.cls[i, j]].any():
+        x, y, yaw = pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        # Leaving the world counts as a collision, as does any footprint sample on a strict cell.
+        if _touches_strict(self.offsets, x, y, c, s, world.resolution_m, world.cls, table.strict):
             return True
         if len(world.people):
             ppl, _ = world.people_at(t_s)
-            x, y, yaw = pose
-            c, s = math.cos(yaw), math.sin(yaw)
             dx, dy = ppl[:, 0] - x, ppl[:, 1] - y
             lx, ly = c * dx + s * dy, -s * dx + c * dy  # people in the robot frame
             h = self.side_m / 2
