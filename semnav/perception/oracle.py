@@ -231,10 +231,13 @@ class OracleSegmenter(Segmenter):
             cv2.ellipse(out, (cx, cy), (a, b), angle_deg, 0.0, 360.0, color=cls_id, thickness=-1)
         flipped = 0
         if n_cls > 1 and cfg.pixel_flip_prob > 0:
-            mask = rng.random((h, w)) < cfg.pixel_flip_prob  # (H, W)
-            flipped = int(mask.sum())
+            # Each pixel flips independently with probability p: a Binomial(H W, p) count of
+            # pixels, drawn as a uniform subset (the same law as a per-pixel draw, without one).
+            flipped = int(rng.binomial(h * w, cfg.pixel_flip_prob))
+            idx = rng.choice(h * w, size=flipped, replace=False)
             shift = rng.integers(1, n_cls, size=flipped).astype(out.dtype)
-            out[mask] = (out[mask] + shift) % n_cls
+            flat = out.reshape(-1)  # `out` is this call's own array
+            flat[idx] = (flat[idx] + shift) % n_cls
         self.last_noise = OracleNoise(flipped, n_blobs, tuple(confused), getattr(self, "_invalid", 0))
         return out
 

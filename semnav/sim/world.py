@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from semnav.jit import njit
 from semnav.sim.classes import SimClass
 
 WORLD_FORMAT = "semnav-world"
@@ -270,6 +271,30 @@ def add_tree(
     world.trees = np.concatenate([world.trees, row]) if world.trees.size else row
 
 
+@njit
+def _people_at(start, seg, seg_len, cum, n_seg, total, first, phase, speed, t, pos, d):  # pragma: no cover
+    """Ping-pong along each walkway: arc length (phase + speed t) mod 2 L, folded back past L."""
+    for k in range(total.shape[0]):
+        if not total[k] > 0:  # a zero-length walkway: the person stands at its first vertex
+            pos[k, 0], pos[k, 1] = first[k, 0], first[k, 1]
+            d[k, 0], d[k, 1] = 1.0, 0.0  # heading 0
+            continue
+        s = (phase[k] + speed[k] * t) % (2 * total[k])
+        forward = s <= total[k]
+        if not forward:
+            s = 2 * total[k] - s
+        m = -1
+        for v in range(cum.shape[1]):  # vertices at arc length <= s (cum ascends, +inf padding)
+            if cum[k, v] <= s:
+                m += 1
+        m = min(max(m, 0), max(n_seg[k] - 1, 0))
+        f = (s - cum[k, m]) / max(seg_len[k, m], 1e-9)
+        pos[k, 0] = start[k, m, 0] + f * seg[k, m, 0]
+        pos[k, 1] = start[k, m, 1] + f * seg[k, m, 1]
+        sign = 1.0 if forward else -1.0
+        d[k, 0], d[k, 1] = sign * seg[k, m, 0], sign * seg[k, m, 1]  # walking direction
+
+
 @dataclass
 class _PeopleTable:
     """Every person's walkway as padded arrays (N, M) (M = the longest walkway's segment count)."""
@@ -316,18 +341,10 @@ class _PeopleTable:
 
     def at(self, t_s: float) -> tuple[F32, F32]:
         n = self.total.size
-        moving = self.total > 0
-        period = np.where(moving, 2 * self.total, 1.0)
-        s = np.mod(self.phase + self.speed * t_s, period)
-        forward = s <= self.total
-        s = np.where(forward, s, 2 * self.total - s)
-        m = np.clip((self.cum <= s[:, None]).sum(axis=1) - 1, 0, np.maximum(self.n_seg - 1, 0))
-        rows = np.arange(n)
-        f = (s - self.cum[rows, m]) / np.maximum(self.seg_len[rows, m], 1e-9)
-        seg = self.seg[rows, m]
-        pos = (self.start[rows, m] + f[:, None] * seg).astype(np.float32)
-        d = np.where(forward[:, None], seg, -seg).astype(np.float32)
-        heading = np.arctan2(d[:, 1], d[:, 0]).astype(np.float32)
-        pos[~moving] = self.first[~moving]
-        heading[~moving] = 0.0
-        return pos, heading
+        pos = np.empty((n, 2), dtype=np.float32)
+        d = np.empty((n, 2), dtype=np.float32)
+        _people_at(
+            self.start, self.seg, self.seg_len, self.cum, self.n_seg, self.total, self.first,
+            self.phase, self.speed, float(t_s), pos, d,
+        )  # fmt: skip
+        return pos, np.arctan2(d[:, 1], d[:, 0])
