@@ -338,8 +338,7 @@ def diff_outputs(out: dict[str, Any], ref: dict[str, Any], tol: Tolerances = Tol
                         f"candidate sets: {what} differs in {int(bad.sum())} of {n} "
                         f"(first at {_fmt_t(out['cand_t'], i)}{extra})"
                     )
-                    failed = True
-                    break
+                    failed = True  # every aspect that differs gets its line
             if not failed:
                 rep.good(f"candidate sets: {n} (K = {out['cand_feasible'].shape[1]})")
 
