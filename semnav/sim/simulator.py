@@ -54,6 +54,7 @@ class Simulator:
         self.table = ClassTable(cfg.sim)
         self.drive = DiffDrive(cfg.robot)
         self.footprint = Footprint(cfg.robot.footprint_m, world.resolution_m)
+        self._robot_radius_m = math.sqrt(0.5) * cfg.robot.footprint_m  # the footprint's half-diagonal
         self.lidar = LidarSim(cfg.lidar, cfg.sim)
         self.camera = CameraModel.from_config(cfg.camera)
         self._renderer: CameraRenderer | None = None  # built on first use (ray tables)
@@ -83,6 +84,7 @@ class Simulator:
         self.collided = False
         self.collisions = 0
         self.done = False
+        self.world.reset_people()
         return self.state
 
     def _random_start(self) -> tuple[float, float, float]:
@@ -110,6 +112,8 @@ class Simulator:
         if self.done:
             return self.state
         v, w = (float(c) for c in cmd)
+        # Pedestrians in the robot's way wait (over this step), as people do; then both move.
+        self.world.yield_people(self.t_s, dt_s, (self.state.x_m, self.state.y_m), self._robot_radius_m)
         self.state = self.drive.step(self.state, v, w, dt_s)
         self.t_s += dt_s
         self._odom.update(self.state, dt_s)

@@ -46,14 +46,20 @@ TREE_COLUMNS = (
 
 PERSON_RADIUS_M = 0.3
 PERSON_HEIGHT_M = 1.75
+#: A pedestrian waits while the robot stands in their way this far ahead (beyond its radius) [m]...
+YIELD_AHEAD_M = 1.5
+#: ...and within this much beyond the robot's radius plus their own, sideways [m].
+YIELD_SIDE_M = PERSON_RADIUS_M + 0.2
 
 
 @dataclass
 class People:
-    """Pedestrians walking back and forth along walkway polylines; a pure function of time.
+    """Pedestrians walking back and forth along walkway polylines.
 
     Person k walks polyline ``walkway[k]`` at ``speed_mps[k]``, starting at arc length
-    ``phase_m[k]``, and turns round at the ends (ping-pong), so ``positions(t)`` is deterministic.
+    ``phase_m[k]``, and turns round at the ends (ping-pong): ``positions(t)`` is deterministic.
+    People also yield to the robot (`World.yield_people`, driven by the simulator's physics
+    step): one whose way the robot stands in waits, which shifts their schedule by the wait.
     """
 
     walkway: NDArray[np.int64]  # (N,) index into World.walkways
@@ -126,14 +132,54 @@ class World:
         """
         if len(self.people) == 0:
             return np.zeros((0, 2), dtype=np.float32), np.zeros(0, dtype=np.float32)
-        tab = self.__dict__.get("_people_table")
-        if tab is None or tab.people is not self.people or tab.walkways is not self.walkways:
-            tab = self.__dict__["_people_table"] = _PeopleTable.build(self)  # new crowd: rebuilt
+        tab = self._crowd()
         if tab.last is not None and tab.last[0] == t_s:
             return tab.last[1].copy(), tab.last[2].copy()
         pos, heading = tab.at(t_s)
         tab.last = (t_s, pos, heading)
         return pos.copy(), heading.copy()
+
+    def _crowd(self) -> _PeopleTable:
+        tab = self.__dict__.get("_people_table")
+        if tab is None or tab.people is not self.people or tab.walkways is not self.walkways:
+            tab = self.__dict__["_people_table"] = _PeopleTable.build(self)  # new crowd: rebuilt
+        return tab
+
+    def reset_people(self) -> None:
+        """Every pedestrian back on their own schedule (nobody has waited): an episode's start."""
+        if len(self.people):
+            tab = self._crowd()
+            tab.wait, tab.last = None, None
+
+    def yield_people(
+        self, t_s: float, dt_s: float, robot_xy: tuple[float, float], robot_radius_m: float
+    ) -> int:
+        """Pedestrians yield to the robot: each one walking toward it, with it in their way within
+        `YIELD_AHEAD_M`, stands still for `dt_s` (their schedule shifts by `dt_s`). Positions at
+        `t_s` are before the step. Returns how many waited. People who walked through a robot that
+        had stopped in their way made collisions no robot could avoid; real pedestrians step aside
+        or wait.
+        """
+        if len(self.people) == 0:
+            return 0
+        tab = self._crowd()
+        pos, heading = self.people_at(t_s)
+        rel_x = robot_xy[0] - pos[:, 0].astype(np.float64)
+        rel_y = robot_xy[1] - pos[:, 1].astype(np.float64)
+        c, s = np.cos(heading), np.sin(heading)
+        along = c * rel_x + s * rel_y  # (N,) robot ahead of the person along their walk
+        lateral = np.abs(c * rel_y - s * rel_x)
+        moving = tab.speed * tab.total > 0
+        waits = (
+            moving
+            & (along > 0)
+            & (along < YIELD_AHEAD_M + robot_radius_m)
+            & (lateral < robot_radius_m + YIELD_SIDE_M)
+        )
+        if waits.any():
+            tab.wait = (np.zeros(waits.size) if tab.wait is None else tab.wait) + np.where(waits, dt_s, 0.0)
+            tab.last = None
+        return int(waits.sum())
 
     # ----------------------------------------------------------------------------------------------
     def save(self, path: str | Path) -> tuple[Path, Path]:
@@ -273,13 +319,14 @@ def add_tree(
 
 @njit
 def _people_at(start, seg, seg_len, cum, n_seg, total, first, phase, speed, t, pos, d):  # pragma: no cover
-    """Ping-pong along each walkway: arc length (phase + speed t) mod 2 L, folded back past L."""
+    """Ping-pong along each walkway: arc length (phase + speed t_k) mod 2 L, folded back past L;
+    t_k is person k's own clock (the time less what they have waited)."""
     for k in range(total.shape[0]):
         if not total[k] > 0:  # a zero-length walkway: the person stands at its first vertex
             pos[k, 0], pos[k, 1] = first[k, 0], first[k, 1]
             d[k, 0], d[k, 1] = 1.0, 0.0  # heading 0
             continue
-        s = (phase[k] + speed[k] * t) % (2 * total[k])
+        s = (phase[k] + speed[k] * t[k]) % (2 * total[k])
         forward = s <= total[k]
         if not forward:
             s = 2 * total[k] - s
@@ -310,6 +357,7 @@ class _PeopleTable:
     speed: NDArray[np.float64]  # (N,)
     people: People  # what the table was built from (identity checked)
     walkways: list[F32]
+    wait: NDArray[np.float64] | None = None  # (N,) how long each person has waited for the robot [s]
     last: tuple[float, F32, F32] | None = None  # the latest (t, positions, headings)
 
     @classmethod
@@ -345,6 +393,6 @@ class _PeopleTable:
         d = np.empty((n, 2), dtype=np.float32)
         _people_at(
             self.start, self.seg, self.seg_len, self.cum, self.n_seg, self.total, self.first,
-            self.phase, self.speed, float(t_s), pos, d,
+            self.phase, self.speed, float(t_s) - (self.wait if self.wait is not None else np.zeros(n)), pos, d,
         )  # fmt: skip
         return pos, np.arctan2(d[:, 1], d[:, 0])

@@ -73,3 +73,36 @@ def test_noise_free_odometry_matches(cfg: RootConfig) -> None:
     x, y, yaw = sim.ground_truth_pose()
     assert math.isclose(o.x_m, x - 50.0, abs_tol=1e-9) and math.isclose(o.y_m, y - 50.0, abs_tol=1e-9)
     assert math.isclose(o.yaw_rad, yaw, abs_tol=1e-9)
+
+
+def test_pedestrians_wait_for_a_robot_in_their_way(cfg: RootConfig) -> None:
+    """A person walking down a walkway at a robot standing on it waits in front of it; the same
+    person walking past the robot's side does not; and both walk on once it has gone."""
+    from semnav.sim.world import PERSON_RADIUS_M, People
+
+    world = flat_world(40.0)
+    world.walkways = [
+        np.array([[5.0, 20.0], [35.0, 20.0]], np.float32),
+        np.array([[5.0, 23.0], [35.0, 23.0]], np.float32),
+    ]
+    world.people = People(
+        np.array([0, 1]), np.array([1.2, 1.2], np.float32), np.array([0.0, 0.0], np.float32)
+    )
+    sim = Simulator(cfg, world)
+    sim.reset(0, pose=(20.0, 20.0, math.pi / 2))  # on walkway 0, 15 m ahead of person 0
+    gap = []
+    for _ in range(int(30 / 0.05)):
+        sim.step((0.0, 0.0), 0.05)
+        p, _ = world.people_at(sim.t_s)
+        gap.append(float(np.hypot(p[0, 0] - 20.0, p[0, 1] - 20.0)))
+    assert not sim.collided and sim.collisions == 0
+    half_diag = math.sqrt(0.5) * cfg.robot.footprint_m
+    assert half_diag + PERSON_RADIUS_M < gap[-1] < half_diag + 1.6  # waiting just before the robot
+    assert abs(world.people_at(sim.t_s)[0][1, 0] - 20.0) > 5.0  # person 1 (3 m aside) walked on
+    for _ in range(int(10 / 0.05)):  # the robot drives off the walkway; person 0 walks on
+        sim.step((1.0, 0.0), 0.05)
+    x0 = float(world.people_at(sim.t_s)[0][0, 0])
+    sim.step((1.0, 0.0), 0.05)
+    assert float(world.people_at(sim.t_s)[0][0, 0]) > x0
+    sim.reset(0, pose=(20.0, 10.0, 0.0))  # a new episode: everybody back on their own schedule
+    np.testing.assert_allclose(world.people_at(0.0)[0][0], [5.0, 20.0])
