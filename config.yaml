@@ -88,6 +88,7 @@ selection:
   gamma: 0.8
   alpha1: 4.0
   alpha2: 0.2
+  goal_horizon_m: null        # J_goal to a point this far toward a farther goal; null: to the goal (paper)
   occlusion_cost: 2.0
   occlusion_threshold: 2.0
   out_of_image_cost: 2.0

@@ -195,6 +195,9 @@ class SelectionConfig(Section):
     gamma: float = Field(0.8, gt=0, le=1)  # discount per waypoint
     alpha1: float = Field(4.0, ge=0)  # goal distance weight
     alpha2: float = Field(0.2, ge=0)  # final heading weight
+    # J_goal measures distance to the goal, or to a point this far toward it when the goal is
+    # farther (a carrot on the straight line); null: the goal itself, as the paper [m]
+    goal_horizon_m: float | None = Field(None, gt=0)
     occlusion_cost: float = Field(2.0, ge=0)  # C_u
     occlusion_threshold: float = 2.0  # T_occ: a waypoint whose I_c > T_occ is occluded
     out_of_image_cost: float = Field(2.0, ge=0)  # waypoints behind the camera or off the image

@@ -193,9 +193,18 @@ def _score_semantic(inp: ScoringInputs) -> FloatArray:
     return discounted_sum(inp.semantic_terms, inp.cfg.gamma)
 
 
+def goal_within(goal_xy: ArrayLike, horizon_m: float | None) -> FloatArray:
+    """The point J_goal measures to: the goal (base frame, robot at the origin), or, when it is
+    farther than `horizon_m`, the point `horizon_m` toward it on the straight line."""
+    g = np.asarray(goal_xy, dtype=np.float64).reshape(2)
+    d = float(np.hypot(g[0], g[1]))
+    return g * (horizon_m / d) if horizon_m is not None and d > horizon_m else g
+
+
 def _score_goal(inp: ScoringInputs) -> FloatArray:
-    """J_goal(y) (Sec. III-B.3)."""
-    return goal_cost(inp.trajs_xy, inp.goal_xy, inp.cfg.alpha1, inp.cfg.alpha2, inp.start_xy)
+    """J_goal(y) (Sec. III-B.3), to the goal or to its point within `goal_horizon_m`."""
+    g = goal_within(inp.goal_xy, inp.cfg.goal_horizon_m)
+    return goal_cost(inp.trajs_xy, g, inp.cfg.alpha1, inp.cfg.alpha2, inp.start_xy)
 
 
 def _score_smoothness(inp: ScoringInputs) -> FloatArray:

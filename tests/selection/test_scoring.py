@@ -11,6 +11,7 @@ from semnav.selection.costmap import cost_image, flat_cost_image
 from semnav.selection.scoring import (
     discounted_sum,
     goal_cost,
+    goal_within,
     place_on_ground,
     project_waypoints,
     sample_cost_image,
@@ -86,6 +87,22 @@ def test_goal_cost_terms() -> None:
     across = np.array([[[7.0, -3.0], [7.0, 0.0]]])  # 3 m short, heading 90 deg off
     j = goal_cost(np.concatenate([on_goal, short, across]), goal, alpha1=2.0, alpha2=0.2)
     np.testing.assert_allclose(j, [0.0, 2.0 * np.log(4.0), 2.0 * np.log(4.0) + 0.2 * 0.5])
+
+
+def test_goal_horizon_measures_to_a_point_toward_a_far_goal() -> None:
+    far = np.array([80.0, 60.0])  # 100 m away
+    np.testing.assert_allclose(goal_within(far, 20.0), [16.0, 12.0])
+    np.testing.assert_allclose(goal_within(far, None), far)
+    np.testing.assert_allclose(goal_within(np.array([3.0, 4.0]), 20.0), [3.0, 4.0])  # nearer: the goal
+    # 100 m away, 10 m toward the goal against 10 m across: the goal term's gap grows with a horizon
+    trajs = np.concatenate([straight(1.0, heading_rad=np.arctan2(60, 80)), straight(1.0, heading_rad=-0.6)])
+    gaps = []
+    for h in (None, 20.0):
+        sel = SEL.model_copy(update={"goal_horizon_m": h})
+        j = score_candidates(trajs, CAM, flat_cost_image(CAM.image_shape, 1.0), far, sel).by_scorer["goal"]
+        assert j[0] < j[1]
+        gaps.append(j[1] - j[0])
+    assert gaps[1] > 3 * gaps[0]
 
 
 def test_scorer_list_weights_add_into_one_array() -> None:
