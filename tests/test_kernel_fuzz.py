@@ -66,3 +66,56 @@ def test_collision_filter_takes_any_trajectories(trajs: np.ndarray, mode: str) -
     assert ((res.first_collision >= -1) & (res.first_collision < T)).all()
     assert (res.feasible == (res.first_collision == -1)).all()
     assert not res.feasible[~np.isfinite(trajs).all(axis=(1, 2))].any()
+
+
+@FUZZ
+@given(
+    pts=arrays(np.float64, st.tuples(st.integers(0, 30), st.integers(3, 5)), elements=VALUES),
+    f32=st.booleans(),
+    n_cols=st.sampled_from([None, 3]),
+)
+def test_finite_rows_and_transform_equal_numpy(pts: np.ndarray, f32: bool, n_cols: int | None) -> None:
+    from semnav.geometry import finite_rows, transform_points3
+
+    if f32:
+        with np.errstate(over="ignore"):
+            pts = pts.astype(np.float32)
+    n = pts.shape[1] if n_cols is None else n_cols
+    np.testing.assert_array_equal(finite_rows(pts, n_cols), np.isfinite(pts[:, :n]).all(axis=1))
+    np.testing.assert_array_equal(
+        finite_rows(pts[::-1]), np.isfinite(pts[::-1]).all(axis=1)
+    )  # a strided view
+    c, s = np.cos(0.7), np.sin(0.7)
+    T = np.array([[c, -s, 0, 1.5], [s, c, 0, -2.0], [0, 0, 1, 0.85], [0, 0, 0, 1]])
+    with np.errstate(all="ignore"):
+        got = transform_points3(pts, T)
+        p32 = pts.astype(np.float32)
+        want = p32[:, :3].astype(np.float64) @ T[:3, :3].T + T[:3, 3]
+    assert got.dtype == np.float32 and got.shape == pts.shape
+    ok = finite_rows(want) & (np.abs(want) < 1e30).all(axis=1)  # float32 rounding on sane values
+    np.testing.assert_allclose(got[ok, :3], want[ok], rtol=1e-5, atol=1e-4)
+    np.testing.assert_array_equal(got[:, 3:], p32[:, 3:])  # extra columns kept
+
+
+@FUZZ
+@given(
+    xy=arrays(np.float64, st.tuples(st.integers(0, 40), st.just(2)), elements=st.floats(-20, 20)),
+    pose=st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(-3.2, 3.2)),
+    map_pose=st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(-3.2, 3.2)),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_clearance_from_pose_equals_the_two_transforms(xy, pose, map_pose, seed) -> None:  # type: ignore[no-untyped-def]
+    from semnav.control.obstacles import obstacle_map_from_heights
+    from semnav.geometry import Pose2D
+
+    rng = np.random.default_rng(seed)
+    h = np.where(rng.random((60, 80)) < 0.02, 1.0, 0.0).astype(np.float32)  # scattered posts
+    om = obstacle_map_from_heights(h, -1.0, -4.0, 0.1, Pose2D(*map_pose))
+    p = Pose2D(*pose)
+    got = om.clearance_from_pose(p, xy)
+    want = om.clearance_at(om.pose.to_base(p.to_odom(xy)))
+    # One composed transform against two: a point within rounding of a cell edge may fall in the
+    # neighbouring cell, whose clearance differs by at most one cell's diagonal.
+    assert got.shape == want.shape
+    np.testing.assert_allclose(got, want, atol=0.15)
+    assert (got == want).mean() > 0.95 if len(xy) >= 20 else True
