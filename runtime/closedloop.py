@@ -47,6 +47,7 @@ class EpisodeResult:
     # in the odometry frame; `to_world` maps them with it (ignoring the drift, as the robot does).
     odom_origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
     goal_xy: tuple[float, float] = (0.0, 0.0)
+    collision_with: str | None = None  # what the (latest) collision was with: a class, "person", "world edge"
 
     def to_world(self, xy_odom: np.ndarray) -> np.ndarray:
         """(..., 2) odometry-frame points -> world frame."""
@@ -211,6 +212,7 @@ class ClosedLoop:
             status=rt.collect_status(self.clock.now()),
             odom_origin=ep.sim.odom_origin(),
             goal_xy=ep.goal_xy,
+            collision_with=ep.sim.collision_with,
         )
 
 

@@ -180,7 +180,8 @@ def run_job(
         route_index=route_index,
         repeat=repeat,
         seed=seed,
-        metrics=m.as_dict() | {"switches": res.switches, "generator_steps": len(cands)},
+        metrics=m.as_dict()
+        | {"switches": res.switches, "generator_steps": len(cands), "collision_with": res.collision_with},
         reason=res.reason,
         wall_s=wall,
         path=np.concatenate([res.path[::step], res.path[-1:]]),

@@ -18,6 +18,23 @@ from semnav.eval.systems import SYSTEMS, System
 from semnav.sim.classes import ClassTable
 
 
+def collision_causes(records: Sequence[EpisodeRecord]) -> dict[str, dict[str, int]]:
+    """Per system, how many episodes ended in a collision with each thing, most frequent first."""
+    out: dict[str, dict[str, int]] = {}
+    for e in records:
+        if e.reason == "collision":
+            c = out.setdefault(e.system, {})
+            what = str(e.metrics.get("collision_with") or "unknown")
+            c[what] = c.get(what, 0) + 1
+    return {k: dict(sorted(v.items(), key=lambda kv: -kv[1])) for k, v in out.items()}
+
+
+def _reason(e: EpisodeRecord) -> str:
+    """The stop reason, with what a collision was with when the simulator said."""
+    what = e.metrics.get("collision_with")
+    return f"{e.reason} ({what})" if e.reason == "collision" and what else e.reason
+
+
 def route_plots(
     cfg: RootConfig, routes: Sequence[Route], records: Sequence[EpisodeRecord], out: Path
 ) -> list[Path]:
@@ -111,10 +128,14 @@ def markdown_report(
             lines.append(f"| {e.system} | {e.route} | {e.repeat} | error: {e.error} |" + " |" * 8)
             continue
         lines.append(
-            f"| {e.system} | {e.route} | {e.repeat} | {e.reason} | {int(m['success'])} | {m['fd_m']:.2f} | "
+            f"| {e.system} | {e.route} | {e.repeat} | {_reason(e)} | {int(m['success'])} | {m['fd_m']:.2f} | "
             f"{100 * m['ept']:.1f} | {100 * m['ntr']:.1f} | {m['t_ratio']:.2f} | {m['recoveries']} | "
             f"{m['time_s']:.1f} | {e.wall_s:.1f} |"
         )
+    causes = collision_causes(records)
+    if causes:
+        lines += ["", "## What the collisions were with", "", "| system | collisions |", "|---|---|"]
+        lines += [f"| {name} | {', '.join(f'{k} {n}' for k, n in c.items())} |" for name, c in causes.items()]
     lines += ["", "## Pictures", ""] + [f"![{p.stem}]({p.name})" for p in pictures]
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")

@@ -9,7 +9,7 @@ import numpy as np
 
 from semnav.config.schema import OdometryNoise, RobotConfig
 from semnav.jit import njit
-from semnav.sim.classes import ClassTable
+from semnav.sim.classes import CLASS_NAMES, ClassTable
 from semnav.sim.world import PERSON_RADIUS_M, World
 
 
@@ -93,7 +93,8 @@ class Odometry:
 
 @njit
 def _touches_strict(offsets, x, y, c, s, res, cls, strict):  # pragma: no cover - compiled
-    """Whether a footprint sample (robot-frame `offsets`) lies off the world or on a strict cell."""
+    """-1 when every footprint sample (robot-frame `offsets`) is on the world and off strict cells;
+    else -2 for a sample off the world, or the class id of the first strict cell touched."""
     h, w = cls.shape
     for k in range(offsets.shape[0]):
         px = x + c * offsets[k, 0] - s * offsets[k, 1]
@@ -101,10 +102,10 @@ def _touches_strict(offsets, x, y, c, s, res, cls, strict):  # pragma: no cover 
         j = math.floor(px / res)
         i = math.floor(py / res)
         if not (0 <= i < h and 0 <= j < w):
-            return True
+            return -2
         if strict[cls[int(i), int(j)]]:
-            return True
-    return False
+            return int(cls[int(i), int(j)])
+    return -1
 
 
 class Footprint:
@@ -120,11 +121,20 @@ class Footprint:
     def hits(
         self, world: World, table: ClassTable, pose: tuple[float, float, float], t_s: float = 0.0
     ) -> bool:
+        return self.touches(world, table, pose, t_s) is not None
+
+    def touches(
+        self, world: World, table: ClassTable, pose: tuple[float, float, float], t_s: float = 0.0
+    ) -> str | None:
+        """What the footprint collides with: a strict class's name, "person", "world edge" (leaving
+        the world counts as a collision), or None."""
         x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
-        # Leaving the world counts as a collision, as does any footprint sample on a strict cell.
-        if _touches_strict(self.offsets, x, y, c, s, world.resolution_m, world.cls, table.strict):
-            return True
+        hit = _touches_strict(self.offsets, x, y, c, s, world.resolution_m, world.cls, table.strict)
+        if hit == -2:
+            return "world edge"
+        if hit >= 0:
+            return CLASS_NAMES[hit]
         if len(world.people):
             ppl, _ = world.people_at(t_s)
             dx, dy = ppl[:, 0] - x, ppl[:, 1] - y
@@ -133,5 +143,5 @@ class Footprint:
             ex = np.maximum(np.abs(lx) - h, 0.0)
             ey = np.maximum(np.abs(ly) - h, 0.0)
             if (ex * ex + ey * ey < PERSON_RADIUS_M**2).any():
-                return True
-        return False
+                return "person"
+        return None

@@ -83,6 +83,7 @@ class Simulator:
         self._odom_origin = origin
         self.collided = False
         self.collisions = 0
+        self.collision_with: str | None = None  # what the latest collision was with
         self.done = False
         self.world.reset_people()
         return self.state
@@ -117,9 +118,11 @@ class Simulator:
         self.state = self.drive.step(self.state, v, w, dt_s)
         self.t_s += dt_s
         self._odom.update(self.state, dt_s)
-        if self.footprint.hits(self.world, self.table, self.state.pose, self.t_s):
+        hit = self.footprint.touches(self.world, self.table, self.state.pose, self.t_s)
+        if hit is not None:
             if not self.collided:
                 self.collisions += 1
+                self.collision_with = hit
             self.collided = True
             if self.cfg.sim.collision_ends_episode:
                 self.done = True

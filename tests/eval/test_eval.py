@@ -76,3 +76,25 @@ def test_eval_rejects_bad_input(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["eval", "--systems", "nope"]) == 2
     assert "unknown system" in capsys.readouterr().err
     assert main(["eval", "--episodes", "0"]) == 2
+
+
+def test_collision_causes_are_counted_per_system() -> None:
+    import numpy as np
+
+    from semnav.eval.episodes import EpisodeRecord
+    from semnav.eval.report import _reason, collision_causes
+
+    def rec(system: str, reason: str, what: str | None) -> EpisodeRecord:
+        return EpisodeRecord(system, "r", 0, 0, 0, {"collision_with": what}, reason, 1.0, np.zeros((1, 3)))
+
+    recs = [
+        rec("a", "collision", "hole"),
+        rec("a", "collision", "wall"),
+        rec("a", "collision", "hole"),
+        rec("a", "goal reached", None),
+        rec("b", "timeout", None),
+        rec("b", "collision", None),
+    ]
+    assert collision_causes(recs) == {"a": {"hole": 2, "wall": 1}, "b": {"unknown": 1}}
+    assert list(collision_causes(recs)["a"]) == ["hole", "wall"]  # most frequent first
+    assert _reason(recs[0]) == "collision (hole)" and _reason(recs[3]) == "goal reached"

@@ -34,7 +34,7 @@ def test_collision_with_wall_ends_episode(cfg: RootConfig) -> None:
     while not sim.done and steps < 400:
         sim.step((1.5, 0.0), 0.05)
         steps += 1
-    assert sim.done and sim.collided and sim.collisions == 1
+    assert sim.done and sim.collided and sim.collisions == 1 and sim.collision_with == "wall"
     x, _, _ = sim.ground_truth_pose()
     assert 19.0 < x < 20.0 + cfg.robot.footprint_m  # stopped at the wall
     before = sim.ground_truth_pose()
@@ -95,7 +95,7 @@ def test_pedestrians_wait_for_a_robot_in_their_way(cfg: RootConfig) -> None:
         sim.step((0.0, 0.0), 0.05)
         p, _ = world.people_at(sim.t_s)
         gap.append(float(np.hypot(p[0, 0] - 20.0, p[0, 1] - 20.0)))
-    assert not sim.collided and sim.collisions == 0
+    assert not sim.collided and sim.collisions == 0 and sim.collision_with is None
     half_diag = math.sqrt(0.5) * cfg.robot.footprint_m
     assert half_diag + PERSON_RADIUS_M < gap[-1] < half_diag + 1.6  # waiting just before the robot
     assert abs(world.people_at(sim.t_s)[0][1, 0] - 20.0) > 5.0  # person 1 (3 m aside) walked on
@@ -106,3 +106,11 @@ def test_pedestrians_wait_for_a_robot_in_their_way(cfg: RootConfig) -> None:
     assert float(world.people_at(sim.t_s)[0][0, 0]) > x0
     sim.reset(0, pose=(20.0, 10.0, 0.0))  # a new episode: everybody back on their own schedule
     np.testing.assert_allclose(world.people_at(0.0)[0][0], [5.0, 20.0])
+
+
+def test_leaving_the_world_is_a_collision_with_its_edge(cfg: RootConfig) -> None:
+    sim = Simulator(cfg, flat_world(10.0))
+    sim.reset(0, pose=(8.0, 5.0, 0.0))
+    for _ in range(100):
+        sim.step((1.0, 0.0), 0.05)
+    assert sim.done and sim.collision_with == "world edge"
