@@ -56,17 +56,20 @@ def register(subparsers: Any) -> None:
 
 
 def _commit() -> str:
+    """The checked-out commit, "+dirty" when tracked files differ from it ("?" outside git).
+
+    Taken when the run starts: the workers run the code of that moment, whatever is committed
+    while they work.
+    """
+
+    def git(*a: str) -> str:
+        return subprocess.run(
+            ["git", *a], cwd=REPO_ROOT, capture_output=True, text=True, timeout=5
+        ).stdout.strip()
+
     try:
-        return (
-            subprocess.run(
-                ["git", "rev-parse", "--short", "HEAD"],
-                cwd=REPO_ROOT,
-                capture_output=True,
-                text=True,
-                timeout=5,
-            ).stdout.strip()
-            or "?"
-        )
+        head = git("rev-parse", "--short", "HEAD")
+        return (head + ("+dirty" if git("status", "--porcelain", "--untracked-files=no") else "")) or "?"
     except (OSError, subprocess.SubprocessError):
         return "?"
 
@@ -82,10 +85,11 @@ def run(args: argparse.Namespace) -> int:
         print("eval: --episodes, --routes and --workers must be >= 1", file=sys.stderr)
         return 2
     cfg = config_from_args(args)
+    commit = _commit()
     if args.experiment == "prompts":
         from semnav.eval.prompts import run_prompts
 
-        return run_prompts(cfg, args, _commit())
+        return run_prompts(cfg, args, commit)
     try:
         systems = parse_systems(args.systems)
         cfg.sim.world_profile(args.profile)
@@ -132,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
             "seed": args.seed,
             "episodes": args.episodes,
             "command": "semnav " + " ".join(sys.argv[1:]),
-            "commit": _commit(),
+            "commit": commit,
         }
         files = write_outputs(cfg, routes, records, agg, summary, meta, args.out, plots=not args.no_plots)
         print(f"wrote {files['report']}", file=sys.stderr)
