@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +31,7 @@ from semnav.config.loader import with_overrides
 from semnav.config.schema import RootConfig
 from semnav.eval.metrics import frechet_distance, path_length, resample
 from semnav.eval.plots import save_rgb, topdown_trajectories
+from semnav.eval.report import stop_reason
 from semnav.eval.routes import load_world, make_routes
 from semnav.eval.runner import make_jobs, run_jobs
 from semnav.eval.systems import SYSTEMS, System
@@ -95,11 +97,13 @@ def run_prompts(cfg: RootConfig, args: argparse.Namespace, commit: str) -> int:
             share["success"].append(float(r.metrics["success"]))
             if r.repeat in base:
                 share["fd_baseline"].append(frechet_distance(r.path[:, 1:], base[r.repeat]))
+        stops = Counter(stop_reason(r) for r in rs)  # how the episodes ended, collisions with what
         rows.append(
             {
                 "variant": s.name,
                 "episodes": len(rs),
                 **{k: float(np.mean(v)) if v else float("nan") for k, v in share.items()},
+                "stops": dict(stops.most_common()),
             }
         )
     head = f"{'variant':<12} {'SR':>5} {'length m':>9} {'grass %':>8} {'sand %':>7} {'pref. %':>8} {'FD to ' + BASELINE:>14}"
@@ -108,7 +112,8 @@ def run_prompts(cfg: RootConfig, args: argparse.Namespace, commit: str) -> int:
     for row in rows:
         print(
             f"{row['variant']:<12} {row['success']:>5.2f} {row['length']:>9.1f} {100 * row['grass']:>8.1f} "
-            f"{100 * row['sand']:>7.1f} {100 * row['preferred']:>8.1f} {row['fd_baseline']:>14.2f}"
+            f"{100 * row['sand']:>7.1f} {100 * row['preferred']:>8.1f} {row['fd_baseline']:>14.2f}  "
+            + ", ".join(f"{k} {n}" for k, n in row["stops"].items())
         )
     out: Path | None = args.out
     if out is not None:
@@ -137,12 +142,14 @@ def run_prompts(cfg: RootConfig, args: argparse.Namespace, commit: str) -> int:
             "",
             f"route {route.name}, {route.reference_length_m:.0f} m, commit `{commit}`",
             "",
-            "| variant | SR | length (m) | grass % | sand % | preferred % | FD to grass-2 (m) |",
-            "|---|---|---|---|---|---|---|",
+            "| variant | SR | length (m) | grass % | sand % | preferred % | FD to grass-2 (m) | ends |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         md += [
             f"| {r['variant']} | {r['success']:.2f} | {r['length']:.1f} | {100 * r['grass']:.1f} | {100 * r['sand']:.1f} | "
-            f"{100 * r['preferred']:.1f} | {r['fd_baseline']:.2f} |"
+            f"{100 * r['preferred']:.1f} | {r['fd_baseline']:.2f} | "
+            + ", ".join(f"{k} {n}" for k, n in r["stops"].items())
+            + " |"
             for r in rows
         ]
         md += [""] + [f"![{p.stem}]({p.name})" for p in pics]

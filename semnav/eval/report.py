@@ -29,7 +29,7 @@ def collision_causes(records: Sequence[EpisodeRecord]) -> dict[str, dict[str, in
     return {k: dict(sorted(v.items(), key=lambda kv: -kv[1])) for k, v in out.items()}
 
 
-def _reason(e: EpisodeRecord) -> str:
+def stop_reason(e: EpisodeRecord) -> str:
     """The stop reason, with what a collision was with when the simulator said."""
     what = e.metrics.get("collision_with")
     return f"{e.reason} ({what})" if e.reason == "collision" and what else e.reason
@@ -128,7 +128,7 @@ def markdown_report(
             lines.append(f"| {e.system} | {e.route} | {e.repeat} | error: {e.error} |" + " |" * 8)
             continue
         lines.append(
-            f"| {e.system} | {e.route} | {e.repeat} | {_reason(e)} | {int(m['success'])} | {m['fd_m']:.2f} | "
+            f"| {e.system} | {e.route} | {e.repeat} | {stop_reason(e)} | {int(m['success'])} | {m['fd_m']:.2f} | "
             f"{100 * m['ept']:.1f} | {100 * m['ntr']:.1f} | {m['t_ratio']:.2f} | {m['recoveries']} | "
             f"{m['time_s']:.1f} | {e.wall_s:.1f} |"
         )

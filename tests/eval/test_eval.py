@@ -82,7 +82,7 @@ def test_collision_causes_are_counted_per_system() -> None:
     import numpy as np
 
     from semnav.eval.episodes import EpisodeRecord
-    from semnav.eval.report import _reason, collision_causes
+    from semnav.eval.report import collision_causes, stop_reason
 
     def rec(system: str, reason: str, what: str | None) -> EpisodeRecord:
         return EpisodeRecord(system, "r", 0, 0, 0, {"collision_with": what}, reason, 1.0, np.zeros((1, 3)))
@@ -97,4 +97,4 @@ def test_collision_causes_are_counted_per_system() -> None:
     ]
     assert collision_causes(recs) == {"a": {"hole": 2, "wall": 1}, "b": {"unknown": 1}}
     assert list(collision_causes(recs)["a"]) == ["hole", "wall"]  # most frequent first
-    assert _reason(recs[0]) == "collision (hole)" and _reason(recs[3]) == "goal reached"
+    assert stop_reason(recs[0]) == "collision (hole)" and stop_reason(recs[3]) == "goal reached"
