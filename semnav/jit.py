@@ -3,9 +3,10 @@
 The per-sample and per-point loops are compiled with numba: the collision filter
 (semnav.selection.collision), the voxeliser (semnav.data.voxel), the observation task's scan passes
 (semnav.geometry, semnav.selection.elevation, semnav.control.obstacles), the local planner's
-rollouts and clearance look-ups (semnav.control), and the simulator's ray casts (semnav.sim.march,
-semnav.sim.lidar, semnav.sim.robot): one pass over the data, no temporaries, the GIL released. Compiled code is cached on disk (``__pycache__`` next to the module, or
-``NUMBA_CACHE_DIR``; deploy/semnav.service points it at /var/cache/semnav/numba). Where no cache
+rollouts and clearance look-ups (semnav.control), and the simulator's ray casts and physics
+(semnav.sim.march, semnav.sim.lidar, semnav.sim.robot, semnav.sim.world): one pass over the data,
+no temporaries, the GIL released. Compiled code is cached on disk (``__pycache__`` next to the
+module, or ``NUMBA_CACHE_DIR``; deploy/semnav.service points it at /var/cache/semnav/numba). Where no cache
 directory is writable, the kernels still work and are compiled once per process instead.
 
 Compiling takes a few seconds on the first run (loading from the cache ~0.3 s): `warm_up` does it
@@ -31,7 +32,10 @@ def njit(fn: F) -> F:
 
 
 def warm_up() -> None:
-    """Compile (or load from the cache) every kernel, on tiny inputs of the runtime's dtypes."""
+    """Compile (or load from the cache) every kernel the runtime runs, on tiny inputs of its dtypes.
+
+    The simulator's kernels are left to compile on first use: nothing real-time waits on them.
+    """
     import numpy as np
 
     from semnav.config.schema import CollisionConfig, ElevationConfig, PlannerConfig, RobotConfig

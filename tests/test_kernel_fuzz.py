@@ -113,9 +113,16 @@ def test_clearance_from_pose_equals_the_two_transforms(xy, pose, map_pose, seed)
     om = obstacle_map_from_heights(h, -1.0, -4.0, 0.1, Pose2D(*map_pose))
     p = Pose2D(*pose)
     got = om.clearance_from_pose(p, xy)
-    want = om.clearance_at(om.pose.to_base(p.to_odom(xy)))
+    q = om.pose.to_base(p.to_odom(xy))  # the two transforms, then a plain numpy look-up
+    ix = np.floor((q[:, 0] - om.x_min_m) / om.resolution_m).astype(int)
+    iy = np.floor((q[:, 1] - om.y_min_m) / om.resolution_m).astype(int)
+    inside = (ix >= 0) & (ix < h.shape[0]) & (iy >= 0) & (iy < h.shape[1])
+    want = np.full(len(xy), 1e3, np.float32)
+    want[inside] = om.clearance_m[ix[inside], iy[inside]]
+    np.testing.assert_array_equal(om.clearance_at(q), want)  # the map's own frame: exact
     # One composed transform against two: a point within rounding of a cell edge may fall in the
     # neighbouring cell, whose clearance differs by at most one cell's diagonal.
     assert got.shape == want.shape
     np.testing.assert_allclose(got, want, atol=0.15)
-    assert (got == want).mean() > 0.95 if len(xy) >= 20 else True
+    if len(xy) >= 20:
+        assert (got == want).mean() > 0.95

@@ -40,46 +40,38 @@ class ObstacleMap:
 
     def clearance_at(self, xy_base: NDArray[np.floating]) -> NDArray[np.float32]:
         """Clearance [m] at base-frame points (..., 2) of `self.pose`; off the map counts as clear."""
-        ix = np.floor((xy_base[..., 0] - self.x_min_m) / self.resolution_m).astype(np.int64)
-        iy = np.floor((xy_base[..., 1] - self.y_min_m) / self.resolution_m).astype(np.int64)
-        h, w = self.clearance_m.shape
-        inside = (ix >= 0) & (ix < h) & (iy >= 0) & (iy < w)
-        out = np.full(ix.shape, np.float32(1e3), dtype=np.float32)
-        out[inside] = self.clearance_m[ix[inside], iy[inside]]
-        return out
+        return self._lookup(xy_base, 1.0, 0.0, 0.0, 0.0)  # the identity: exactly the map's frame
 
     def clearance_from_pose(self, pose: Pose2D, xy: NDArray[np.floating]) -> NDArray[np.float32]:
         """Clearance [m] at points (..., 2) given in the base frame of odom `pose`, not the map's.
 
-        ``clearance_at(self.pose.to_base(pose.to_odom(xy)))`` in one compiled pass (up to
-        rounding): the 50 Hz local planner asks this for every rollout sample.
+        ``clearance_at(self.pose.to_base(pose.to_odom(xy)))`` with the two transforms composed
+        (equal up to rounding): the 50 Hz local planner asks this for every rollout sample.
         """
-        p = np.ascontiguousarray(xy, dtype=np.float64)
         rel = pose.relative_to(self.pose)
+        return self._lookup(xy, math.cos(rel.yaw_rad), math.sin(rel.yaw_rad), rel.x_m, rel.y_m)
+
+    def _lookup(
+        self, xy: NDArray[np.floating], c: float, s: float, tx: float, ty: float
+    ) -> NDArray[np.float32]:
+        p = np.ascontiguousarray(xy, dtype=np.float64)
         out = np.empty(p.shape[:-1], dtype=np.float32)
         _clearance_kernel(
-            p.reshape(-1, 2),
-            math.cos(rel.yaw_rad),
-            math.sin(rel.yaw_rad),
-            rel.x_m,
-            rel.y_m,
-            self.clearance_m,
-            self.x_min_m,
-            self.y_min_m,
-            1.0 / self.resolution_m,
-            out.reshape(-1),
-        )
+            p.reshape(-1, 2), c, s, tx, ty, self.clearance_m, self.x_min_m, self.y_min_m,
+            self.resolution_m, out.reshape(-1),
+        )  # fmt: skip
         return out
 
 
 @njit
-def _clearance_kernel(p, c, s, tx, ty, clearance, x_min, y_min, inv_res, out):  # pragma: no cover
+def _clearance_kernel(p, c, s, tx, ty, clearance, x_min, y_min, res, out):  # pragma: no cover
+    """Clearance at points p moved by rotation (c, s) and translation (tx, ty) into the map frame."""
     h, w = clearance.shape
     for k in range(p.shape[0]):
         x = tx + c * p[k, 0] - s * p[k, 1]
         y = ty + s * p[k, 0] + c * p[k, 1]
-        fx = math.floor((x - x_min) * inv_res)
-        fy = math.floor((y - y_min) * inv_res)
+        fx = math.floor((x - x_min) / res)
+        fy = math.floor((y - y_min) / res)
         if 0 <= fx < h and 0 <= fy < w:
             out[k] = clearance[int(fx), int(fy)]
         else:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -20,13 +21,11 @@ from semnav.sim.classes import ClassTable
 
 def collision_causes(records: Sequence[EpisodeRecord]) -> dict[str, dict[str, int]]:
     """Per system, how many episodes ended in a collision with each thing, most frequent first."""
-    out: dict[str, dict[str, int]] = {}
+    out: dict[str, Counter[str]] = {}
     for e in records:
         if e.reason == "collision":
-            c = out.setdefault(e.system, {})
-            what = str(e.metrics.get("collision_with") or "unknown")
-            c[what] = c.get(what, 0) + 1
-    return {k: dict(sorted(v.items(), key=lambda kv: -kv[1])) for k, v in out.items()}
+            out.setdefault(e.system, Counter())[str(e.metrics.get("collision_with") or "unknown")] += 1
+    return {k: dict(c.most_common()) for k, c in out.items()}
 
 
 def stop_reason(e: EpisodeRecord) -> str:

@@ -17,7 +17,7 @@ from semnav.camera import CameraModel
 from semnav.selection.arcs import arc_fan
 from semnav.selection.collision import CollisionResult, FootprintMap, collision_filter, footprint_max_map
 from semnav.selection.elevation import ElevationMap, build_elevation_map
-from semnav.selection.scoring import Scores, discounted_sum, goal_cost, goal_within, score_candidates, select
+from semnav.selection.scoring import Scores, discounted_sum, goal_cost, score_candidates, select
 
 if TYPE_CHECKING:
     from semnav.config.schema import RootConfig
@@ -95,5 +95,5 @@ def select_on_frame(
         feasible &= ok
     sem = discounted_sum(scores.semantic_terms, cfg.selection.gamma)
     sc = cfg.selection
-    goal = goal_cost(trajs, goal_within(goal_xy, sc.goal_horizon_m), sc.alpha1, sc.alpha2)
+    goal = goal_cost(trajs, goal_xy, sc.alpha1, sc.alpha2, horizon_m=sc.goal_horizon_m)
     return FrameSelection(trajs, emap, fmap, col, scores, sem, goal, feasible, select(scores.total, feasible))

@@ -133,22 +133,32 @@ def discounted_sum(terms: ArrayLike, gamma: float) -> FloatArray:
     return t @ discount_weights(t.shape[-1], gamma)
 
 
+def goal_within(goal_xy: ArrayLike, horizon_m: float | None) -> FloatArray:
+    """The point J_goal measures to: the goal (base frame, robot at the origin), or, when it is
+    farther than `horizon_m`, the point `horizon_m` toward it on the straight line."""
+    g = np.asarray(goal_xy, dtype=np.float64).reshape(2)
+    d = float(np.hypot(g[0], g[1]))
+    return g * (horizon_m / d) if horizon_m is not None and d > horizon_m else g
+
+
 def goal_cost(
     trajs_xy: ArrayLike,
     goal_xy: ArrayLike,
     alpha1: float,
     alpha2: float,
     start_xy: ArrayLike = (0.0, 0.0),
+    horizon_m: float | None = None,
 ) -> FloatArray:
     """J_goal(y) = alpha_1 log(1 + d(y, goal)) + alpha_2 |theta_end| / pi, (K,).
 
     d is the Euclidean distance from the last waypoint to the goal; theta_end is the angle between
     the last segment's heading and the bearing from the last waypoint to the goal (0 when the last
     waypoint is on the goal, or the last segment has no length). Frame-invariant, so a stored plan
-    and fresh candidates compare fairly.
+    and fresh candidates compare fairly. With `horizon_m` (`selection.goal_horizon_m`), a goal
+    farther than that from the frame's origin (the robot) is replaced by `goal_within`'s point.
     """
     xy = _check_trajs(trajs_xy)
-    g = np.asarray(goal_xy, dtype=np.float64).reshape(2)
+    g = goal_within(goal_xy, horizon_m)
     K, T, _ = xy.shape
     end = xy[:, -1]  # (K, 2)
     prev = xy[:, -2] if T >= 2 else np.broadcast_to(np.asarray(start_xy, np.float64), (K, 2))
@@ -193,18 +203,10 @@ def _score_semantic(inp: ScoringInputs) -> FloatArray:
     return discounted_sum(inp.semantic_terms, inp.cfg.gamma)
 
 
-def goal_within(goal_xy: ArrayLike, horizon_m: float | None) -> FloatArray:
-    """The point J_goal measures to: the goal (base frame, robot at the origin), or, when it is
-    farther than `horizon_m`, the point `horizon_m` toward it on the straight line."""
-    g = np.asarray(goal_xy, dtype=np.float64).reshape(2)
-    d = float(np.hypot(g[0], g[1]))
-    return g * (horizon_m / d) if horizon_m is not None and d > horizon_m else g
-
-
 def _score_goal(inp: ScoringInputs) -> FloatArray:
-    """J_goal(y) (Sec. III-B.3), to the goal or to its point within `goal_horizon_m`."""
-    g = goal_within(inp.goal_xy, inp.cfg.goal_horizon_m)
-    return goal_cost(inp.trajs_xy, g, inp.cfg.alpha1, inp.cfg.alpha2, inp.start_xy)
+    """J_goal(y) (Sec. III-B.3)."""
+    c = inp.cfg
+    return goal_cost(inp.trajs_xy, inp.goal_xy, c.alpha1, c.alpha2, inp.start_xy, c.goal_horizon_m)
 
 
 def _score_smoothness(inp: ScoringInputs) -> FloatArray:

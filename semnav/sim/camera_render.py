@@ -215,8 +215,8 @@ class CameraRenderer:
         z0 = float(world.ground_at(np.array([x, y]))) + float(self.centre[2])
         sl_az = yaw + self.az_mid + self.slice_rel  # (K,) world azimuth of each slice
         cw, sw = np.cos(sl_az), np.sin(sl_az)
-        people = world.people_at(t_s)[0] if len(world.people) else np.zeros((0, 2))
-        r64, cls, vertical, _ = self._march.cast(
+        people = world.people_at(t_s)[0]  # (P, 2), empty without people
+        r64, cls, vertical = self._march.cast(
             world, ox, oy, z0, cw, sw, self.r, people, miss_cls=SimClass.SKY
         )
         hit = np.isfinite(r64)

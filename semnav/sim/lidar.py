@@ -110,8 +110,8 @@ class LidarSim:
         z0 = ground0 + self.origin_base[2]  # sensor height in the world [m]
         cw = c * self._cos_az - s * self._sin_az  # (C,) column directions in the world
         sw = s * self._cos_az + c * self._sin_az
-        people = world.people_at(t_s)[0] if len(world.people) else np.zeros((0, 2))
-        r_hit, cls, vertical, _ = self._march.cast(world, ox, oy, z0, cw, sw, self.r, people, miss_cls=0)
+        people = world.people_at(t_s)[0]  # (P, 2), empty without people
+        r_hit, cls, vertical = self._march.cast(world, ox, oy, z0, cw, sw, self.r, people, miss_cls=0)
         hit = np.isfinite(r_hit)
         n_c, n_b = self.slope.shape
         r_hit, hit, cls, vertical = (a.reshape(n_c, n_b) for a in (r_hit, hit, cls, vertical))

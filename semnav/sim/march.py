@@ -56,7 +56,6 @@ def _march_kernel(
     out_r,  # (N,) float64, refined horizontal range; left as it is for a miss
     out_cls,  # (N,) uint8; left as it is for a miss
     out_vert,  # (N,) bool
-    out_person,  # (N,) bool
 ):
     n_c = cw.shape[0]
     n_s = r.shape[0]
@@ -131,7 +130,6 @@ def _march_kernel(
                 o = q_out[k]
                 out_r[o] = r_h
                 out_vert[o] = vert
-                out_person[o] = person
                 out_cls[o] = _PERSON if person else cls_grid[cell]
                 n_hits += 1
                 k += 1
@@ -176,8 +174,9 @@ class ColumnMarch:
         r: NDArray[np.float64],
         people_xy: NDArray[np.floating],
         miss_cls: int,
-    ) -> tuple[NDArray[np.float64], NDArray[np.uint8], NDArray[np.bool_], NDArray[np.bool_]]:
-        """(range [m], class, vertical, person) of every ray's first solid hit; range inf = miss.
+    ) -> tuple[NDArray[np.float64], NDArray[np.uint8], NDArray[np.bool_]]:
+        """(range [m], class, vertical) of every ray's first solid hit; range inf = miss; a hit on a
+        person has class PERSON.
 
         The sensor is at world (ox, oy, z0); column c points along (cw[c], sw[c]).
         """
@@ -189,7 +188,6 @@ class ColumnMarch:
         out_r = np.full(n, np.inf)
         out_cls = np.full(n, miss_cls, dtype=np.uint8)
         out_vert = np.zeros(n, dtype=bool)
-        out_person = np.zeros(n, dtype=bool)
         _march_kernel(
             world.surface_m.reshape(-1),
             world.ground_m.reshape(-1),
@@ -213,6 +211,5 @@ class ColumnMarch:
             out_r,
             out_cls,
             out_vert,
-            out_person,
         )
-        return out_r, out_cls, out_vert, out_person
+        return out_r, out_cls, out_vert

@@ -149,7 +149,7 @@ class World:
         """Every pedestrian back on their own schedule (nobody has waited): an episode's start."""
         if len(self.people):
             tab = self._crowd()
-            tab.wait, tab.last = None, None
+            tab.wait, tab.last = np.zeros(tab.total.size), None
 
     def yield_people(
         self, t_s: float, dt_s: float, robot_xy: tuple[float, float], robot_radius_m: float
@@ -177,7 +177,7 @@ class World:
             & (lateral < robot_radius_m + YIELD_SIDE_M)
         )
         if waits.any():
-            tab.wait = (np.zeros(waits.size) if tab.wait is None else tab.wait) + np.where(waits, dt_s, 0.0)
+            tab.wait = tab.wait + np.where(waits, dt_s, 0.0)
             tab.last = None
         return int(waits.sum())
 
@@ -357,7 +357,7 @@ class _PeopleTable:
     speed: NDArray[np.float64]  # (N,)
     people: People  # what the table was built from (identity checked)
     walkways: list[F32]
-    wait: NDArray[np.float64] | None = None  # (N,) how long each person has waited for the robot [s]
+    wait: NDArray[np.float64]  # (N,) how long each person has waited for the robot [s]
     last: tuple[float, F32, F32] | None = None  # the latest (t, positions, headings)
 
     @classmethod
@@ -385,7 +385,9 @@ class _PeopleTable:
             first[k] = line[0]
         phase = ppl.phase_m.astype(np.float64)
         speed = ppl.speed_mps.astype(np.float64)
-        return cls(start, seg, seg_len, cum, n_seg, total, first, phase, speed, ppl, world.walkways)
+        return cls(
+            start, seg, seg_len, cum, n_seg, total, first, phase, speed, ppl, world.walkways, np.zeros(n)
+        )
 
     def at(self, t_s: float) -> tuple[F32, F32]:
         n = self.total.size
@@ -393,6 +395,6 @@ class _PeopleTable:
         d = np.empty((n, 2), dtype=np.float32)
         _people_at(
             self.start, self.seg, self.seg_len, self.cum, self.n_seg, self.total, self.first,
-            self.phase, self.speed, float(t_s) - (self.wait if self.wait is not None else np.zeros(n)), pos, d,
+            self.phase, self.speed, float(t_s) - self.wait, pos, d,
         )  # fmt: skip
         return pos, np.arctan2(d[:, 1], d[:, 0])

@@ -101,7 +101,7 @@ def test_march_equals_the_full_walk(seed: int, where: str, n_people: int) -> Non
         -1, 2
     )
     march = ColumnMarch(column_of, slope, n_cols)
-    got_r, got_cls, got_vert, _ = march.cast(world, ox, oy, z0, cw, sw, r, people, miss_cls=0)
+    got_r, got_cls, got_vert = march.cast(world, ox, oy, z0, cw, sw, r, people, miss_cls=0)
     ref_r, ref_cls, ref_vert = _walk(world, ox, oy, z0, cw, sw, r, people, column_of, slope.ravel())
     assert np.isfinite(ref_r).mean() > 0.3 and not np.isfinite(ref_r).all()  # hits and misses
     np.testing.assert_array_equal(np.isfinite(got_r), np.isfinite(ref_r))
@@ -123,7 +123,7 @@ def test_march_sees_a_wall_beyond_flat_ground() -> None:
     world.cls[:, 500:510] = SimClass.WALL
     march = ColumnMarch(np.zeros(3, np.int64), np.array([0.0, 0.05, 0.2]), 1)
     r = range_samples(0.1, 28.0, 0.1)
-    got_r, got_cls, got_vert, _ = march.cast(
+    got_r, got_cls, got_vert = march.cast(
         world, 30.0, 30.0, 0.8, np.array([1.0]), np.array([0.0]), r, np.zeros((0, 2)), 0
     )
     # slope 0 and 0.05 reach the wall at 20 m (its face: vertical, class WALL); 0.2 passes over it
