@@ -13,7 +13,8 @@ People are discs (radius `PERSON_RADIUS_M`) of height `PERSON_HEIGHT_M` above th
 into the column profile where the column's plane crosses them. Each hit's range is refined by the
 linear crossing of ``t(r) = m`` between samples s-1 and s; a hit whose sample rises more than 5 cm
 above the one before is on a vertical face and takes that sample's class, otherwise the class of
-the cell under the refined ground point.
+the cell under the refined ground point. A face met from over a hole is the hole's far wall, and
+reads as the hole (a camera looking into a ditch sees mostly its far wall, not its floor).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from semnav.sim.world import PERSON_HEIGHT_M, PERSON_RADIUS_M, World
 #: A hit whose sample rises more than this above the sample before is on a vertical face [m].
 VERTICAL_STEP_M = 0.05
 _PERSON = int(SimClass.PERSON)
+_HOLE = int(SimClass.HOLE)
 
 
 @njit
@@ -87,6 +89,7 @@ def _march_kernel(
                 m += 1
         cm = -np.inf
         z_prev = 0.0
+        f_prev = 0
         for s in range(n_s):
             ii = int(dxi * r[s] + oi)
             jj = int(dxj * r[s] + oj)
@@ -119,7 +122,7 @@ def _march_kernel(
                     r_h = r[0]
                     vert = False
                 if vert:
-                    cell = f
+                    cell = f_prev if cls_grid[f_prev] == _HOLE else f  # a hole's far wall: the hole
                 else:
                     gi = int((oy + sw[c] * r_h) * inv_res)
                     gj = int((ox + cw[c] * r_h) * inv_res)
@@ -137,6 +140,7 @@ def _march_kernel(
             if k >= k_end or q_slope[k] * r[s] > z_top:
                 break
             z_prev = z
+            f_prev = f
     return n_hits
 
 

@@ -28,6 +28,12 @@ def _world(seed: int, size_cells: int = 240, res: float = 0.1) -> World:
         hi, wi = rng.integers(1, 12, 2)
         surface[i : i + hi, j : j + wi] = ground[i : i + hi, j : j + wi] + rng.uniform(0.1, 4.0)
         cls[i : i + hi, j : j + wi] = SimClass.WALL
+    for _ in range(10):  # holes and ditches
+        i, j = rng.integers(0, size_cells - 20, 2)
+        hi, wi = rng.integers(3, 20, 2)
+        ground[i : i + hi, j : j + wi] -= rng.uniform(0.3, 2.5)
+        surface[i : i + hi, j : j + wi] = ground[i : i + hi, j : j + wi]
+        cls[i : i + hi, j : j + wi] = SimClass.HOLE
     nan = np.full(ground.shape, np.nan, np.float32)
     people = People(np.zeros(0, np.int64), np.zeros(0, np.float32), np.zeros(0, np.float32))
     return World(res, ground, surface, cls, nan, nan.copy(), np.zeros((0, 7), np.float32), [], people)
@@ -44,7 +50,7 @@ def _walk(world, ox, oy, z0, cw, sw, r, people, column_of, slope):
     out_vert = np.zeros(n, bool)
     for q in range(n):
         c, m = column_of[q], slope[q]
-        cm, z_prev = -np.inf, 0.0
+        cm, z_prev, prev = -np.inf, 0.0, (0, 0)
         for s in range(r.size):
             i = min(max(int(sw[c] * inv * r[s] + oy * inv), 0), h - 1)
             j = min(max(int(cw[c] * inv * r[s] + ox * inv), 0), w - 1)
@@ -68,14 +74,14 @@ def _walk(world, ox, oy, z0, cw, sw, r, people, column_of, slope):
                     frac = min(max((m - cm_prev) / max(t - cm_prev, 1e-9), 0.0), 1.0)
                     r_h, vert = r[s - 1] + frac * (r[s] - r[s - 1]), z - z_prev > VERTICAL_STEP_M
                 if vert:
-                    ci, cj = i, j
+                    ci, cj = prev if world.cls[prev] == SimClass.HOLE else (i, j)
                 else:
                     ci = min(max(int((oy + sw[c] * r_h) * inv), 0), h - 1)
                     cj = min(max(int((ox + cw[c] * r_h) * inv), 0), w - 1)
                 out_r[q], out_vert[q] = r_h, vert
                 out_cls[q] = SimClass.PERSON if person else world.cls[ci, cj]
                 break
-            z_prev = z
+            z_prev, prev = z, (i, j)
     return out_r, out_cls, out_vert
 
 
@@ -111,6 +117,26 @@ def test_march_equals_the_full_walk(seed: int, where: str, n_people: int) -> Non
     np.testing.assert_array_equal(got_vert, ref_vert)
     if n_people:
         assert (got_cls == SimClass.PERSON).any() or where == "edge"
+
+
+def test_a_holes_far_wall_reads_as_the_hole() -> None:
+    """Flat grass, a 1 m deep ditch 2 m wide from x = 10 m: a ray into it meets the far wall, which
+    belongs to the hole, not to the grass beyond it; a ray past it reads grass."""
+    world = _world(0, size_cells=400)
+    world.ground_m[:] = 0.0
+    world.cls[:] = SimClass.GRASS
+    world.ground_m[:, 200:220] = -1.0  # x in [20, 22) m, seen from x = 10 m
+    world.cls[:, 200:220] = SimClass.HOLE
+    world.surface_m[:] = world.ground_m
+    march = ColumnMarch(np.zeros(2, np.int64), np.array([-0.08, -0.03]), 1)
+    r = range_samples(0.1, 28.0, 0.1)
+    got_r, got_cls, got_vert = march.cast(
+        world, 10.0, 20.0, 0.8, np.array([1.0]), np.array([0.0]), r, np.zeros((0, 2)), 0
+    )
+    # slope -0.08 would meet z = 0 at 10 m: over the ditch it goes on to the far wall at 12 m
+    assert got_r[0] == pytest.approx(12.0, abs=0.2) and got_vert[0] and got_cls[0] == SimClass.HOLE
+    assert got_r[1] == pytest.approx(0.8 / 0.03, abs=0.2)  # on the grass beyond, 26.7 m out
+    assert got_cls[1] == SimClass.GRASS and not got_vert[1]
 
 
 def test_march_sees_a_wall_beyond_flat_ground() -> None:
