@@ -94,6 +94,16 @@ selection:
   out_of_image_cost: 2.0
   hysteresis: 0.5
   policy: async
+  # keep-out classes (not in the paper): ground-level classes never to enter. Their pixels are put
+  # on the ground and remembered; a path segment or its sides near one: c_j += keep_out_cost
+  keep_out_classes: [hole]
+  keep_out_cost: 20.0
+  keep_out_margin_m: 0.6      # side lines' offset from the path [m]
+  keep_out_step_m: 0.25       # sample spacing along a segment [m]
+  keep_out_cell_m: 0.1        # remembered cells' size [m]
+  keep_out_memory_s: 10.0     # forgotten this long after last seen [s]
+  keep_out_min_frames: 2      # a cell counts once seen in this many frames
+  keep_out_range_m: 10.0      # keep-out pixels farther on the ground are ignored [m]
   scorers:
   - name: semantic
     weight: 1.0

@@ -21,6 +21,7 @@ from semnav.config.schema import RootConfig
 from semnav.control.obstacles import ObstacleMap
 from semnav.geometry import Pose2D
 from semnav.selection.elevation import ElevationMap
+from semnav.selection.keepout import KeepOutCells
 
 INPUTS = ("lidar", "camera", "odom", "gps")
 EVENTS = ("goal", "gps_goal", "camera_info", "gt_classes")
@@ -113,6 +114,7 @@ class CostImage:
     stamp: float
     backend: str
     image_seq: int
+    keep_out: KeepOutCells | None = None  # remembered keep-out cells (odometry frame)
 
 
 @dataclass(frozen=True)

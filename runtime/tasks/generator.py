@@ -25,6 +25,7 @@ from semnav.config.schema import RootConfig
 from semnav.geometry import Pose2D
 from semnav.selection.collision import FootprintMap, collision_filter, footprint_max_map
 from semnav.selection.costmap import flat_cost_image
+from semnav.selection.keepout import KeepOutCells
 from semnav.selection.scoring import score_candidates, select
 from semnav.selection.switching import ExecutingPlan, Reevaluation, decide, reevaluate
 
@@ -49,11 +50,12 @@ def recost_plan(
     elev: ElevationState | None,
     fmap: FootprintMap | None,
     cfg: RootConfig,
+    keep_out: KeepOutCells | None = None,
 ) -> Reevaluation | None:
     """Sec. III-B.4: traversed waypoints keep their frozen terms; the rest are re-projected."""
     if plan is None:
         return None
-    re = reevaluate(plan, cimg_pose, camera, cost, goal_odom, cfg.selection)
+    re = reevaluate(plan, cimg_pose, camera, cost, goal_odom, cfg.selection, keep_out=keep_out)
     if elev is not None and fmap is not None and not plan_still_feasible(re.plan, elev, fmap, cfg):
         re = replace(re, cost=math.inf, feasible=False, plan=replace(re.plan, cost=math.inf))
     return re
@@ -106,15 +108,18 @@ class GeneratorTask(Task):
         feasible = col.feasible & gen_ok
         if cimg_s is not None:
             cimg: CostImage = cimg_s.value
-            ref_pose, cost, cseq = cimg.pose, cimg.cost, cimg_s.seq
+            ref_pose, cost, cseq, keep_out = cimg.pose, cimg.cost, cimg_s.seq, cimg.keep_out
         else:
             ref_pose, cost, cseq = obs.pose, flat_cost_image(self.camera.image_shape), 0
+            keep_out = None
         trajs_ref = ref_pose.to_base(trajs_odom)
         goal_ref = ref_pose.to_base(obs.goal_odom)
-        scores = score_candidates(trajs_ref, self.camera, cost, goal_ref, cfg.selection)
+        scores = score_candidates(
+            trajs_ref, self.camera, cost, goal_ref, cfg.selection, keep_out=keep_out, frame=ref_pose
+        )
         total = np.where(feasible, scores.total, np.inf)
         best = select(scores.total, feasible)
-        current = recost_plan(plan, ref_pose, self.camera, cost, obs.goal_odom, elev, fmap, cfg)
+        current = recost_plan(plan, ref_pose, self.camera, cost, obs.goal_odom, elev, fmap, cfg, keep_out)
         decision = decide(current, trajs_ref, scores, best, ref_pose, cfg.selection)
         cands = CandidateSet(
             trajs_odom,

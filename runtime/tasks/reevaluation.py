@@ -54,7 +54,9 @@ class ReevaluationTask(Task):
         cimg: CostImage
         elev: ElevationState | None
         fmap = footprint_max_map(elev.map, self.cfg.robot.footprint_m) if elev is not None else None
-        current = recost_plan(plan, cimg.pose, self.camera, cimg.cost, goal_odom, elev, fmap, self.cfg)
+        current = recost_plan(
+            plan, cimg.pose, self.camera, cimg.cost, goal_odom, elev, fmap, self.cfg, cimg.keep_out
+        )
         feasible = cands.feasible.copy()
         if fmap is not None and elev is not None and feasible.any():
             # The set was filtered on an older elevation map: what was out of sight then may block
@@ -66,8 +68,15 @@ class ReevaluationTask(Task):
         if len(ok) == 0:
             return current, None, plan_in
         trajs_ref = cimg.pose.to_base(cands.trajs_odom[ok])
+        goal_ref = cimg.pose.to_base(goal_odom)
         scores = score_candidates(
-            trajs_ref, self.camera, cimg.cost, cimg.pose.to_base(goal_odom), self.cfg.selection
+            trajs_ref,
+            self.camera,
+            cimg.cost,
+            goal_ref,
+            self.cfg.selection,
+            keep_out=cimg.keep_out,
+            frame=cimg.pose,
         )
         best = select(scores.total, np.ones(len(ok), dtype=bool))
         decision = decide(current, trajs_ref, scores, best, cimg.pose, self.cfg.selection)

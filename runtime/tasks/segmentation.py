@@ -1,7 +1,8 @@
 """Segmentation, at f_clip (2.5 Hz): the latest camera image -> the cost image slot.
 
 The backend is CLIPSeg (the paper) or, in simulation only and only when configured, the oracle
-segmenter. The cost image is stamped with the odometry pose at capture, so the scorers can project
+segmenter. The keep-out classes' pixels are put on the ground and remembered here
+(`semnav.selection.keepout`); the remembered cells travel with the cost image. The cost image is stamped with the odometry pose at capture, so the scorers can project
 candidates expressed in a later base frame into the image that was actually seen.
 """
 
@@ -9,12 +10,16 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from runtime.slots import SlotBoard
 from runtime.state import CostImage, PoseHistory
 from runtime.task import Task
+from semnav.camera import CameraModel
 from semnav.config.schema import RootConfig
 from semnav.geometry import Pose2D
 from semnav.perception.segmenter import Segmenter
+from semnav.selection.keepout import KeepOutMemory, KeepOutProjector, keep_out_mask
 
 
 class SegmentationTask(Task):
@@ -31,6 +36,10 @@ class SegmentationTask(Task):
         self._image_seq = 0
         self.frames = 0
         self.backend = segmenter.backend_name
+        sel = cfg.selection
+        self.keep_out_classes = tuple(sel.keep_out_classes)
+        self.keep_out = KeepOutMemory(sel.keep_out_cell_m, sel.keep_out_memory_s, sel.keep_out_min_frames)
+        self.projector = KeepOutProjector(CameraModel.from_config(cfg.camera), sel.keep_out_range_m)
         self.log.info("segmenter", backend=self.backend)
 
     def snapshot(self, now: float) -> Any:
@@ -49,7 +58,10 @@ class SegmentationTask(Task):
             return None
         rgb, gt, pose, seq = inputs
         res = self.segmenter.segment(rgb, gt)
-        return CostImage(res.cost_image, pose, now, res.backend_name, seq)
+        mask = keep_out_mask(res.probs, res.class_names, self.keep_out_classes)
+        seen = self.projector.ground_points(mask) if mask is not None else np.zeros((0, 2))
+        cells = self.keep_out.update(seen, pose, now)
+        return CostImage(res.cost_image, pose, now, res.backend_name, seq, cells)
 
     def publish(self, outputs: Any, now: float) -> None:
         if outputs is None:

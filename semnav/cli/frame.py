@@ -575,8 +575,10 @@ def _frame(args: argparse.Namespace) -> int:
     import cv2
 
     from semnav.camera import CameraModel
+    from semnav.geometry import Pose2D
     from semnav.selection.costmap import flat_cost_image
     from semnav.selection.elevation import to_base_frame
+    from semnav.selection.keepout import KeepOutMemory, KeepOutProjector, keep_out_mask
     from semnav.selection.pipeline import default_candidates, select_on_frame
 
     cfg = config_from_args(args)
@@ -636,6 +638,7 @@ def _frame(args: argparse.Namespace) -> int:
 
     note = None
     seg_result = None
+    keep_out = None  # keep-out class pixels: only a segmenter's class maps have them
     if args.cost_image:
         cost_img = np.load(args.cost_image, allow_pickle=False)
         if cost_img.ndim != 2:
@@ -655,6 +658,13 @@ def _frame(args: argparse.Namespace) -> int:
             raise InputError("--segmenter oracle needs ground-truth classes: --sim SEED or --gt-classes PATH")
         seg_result = segmenter.segment(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), gt_classes)
         cost_img = seg_result.cost_image
+        sc = cfg.selection
+        mask = keep_out_mask(seg_result.probs, seg_result.class_names, sc.keep_out_classes)
+        if mask is not None:
+            seen = KeepOutProjector(camera, sc.keep_out_range_m).ground_points(mask)
+            keep_out = KeepOutMemory(sc.keep_out_cell_m, sc.keep_out_memory_s).update(
+                seen, Pose2D(0, 0, 0), 0.0
+            )
         note = f"cost map: {seg_result.backend_name}"
         timing = ", ".join(f"{k} {v:.0f}" for k, v in seg_result.timings_ms.items())
         print(
@@ -676,7 +686,7 @@ def _frame(args: argparse.Namespace) -> int:
         candidates = default_candidates(cfg, args.k)
         print(f"candidates: {len(candidates)} arcs (no --checkpoint)")
 
-    sel = select_on_frame(points, camera, cost_img, goal, cfg, candidates, ok)
+    sel = select_on_frame(points, camera, cost_img, goal, cfg, candidates, ok, keep_out)
     em = sel.emap
     print(
         f"cloud: {em.n_points} points; used {em.n_used}, dropped {em.n_nonfinite} NaN/Inf, "

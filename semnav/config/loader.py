@@ -207,6 +207,13 @@ def cross_check(cfg: RootConfig) -> list[str]:
     errs += _rigid_errors("camera.T_rc", cfg.camera.T_rc)
     errs += _rigid_errors("lidar.T_base_lidar", cfg.lidar.T_base_lidar)
     errs += class_list_errors("segmentation.classes", [(c.name, c.cost) for c in cfg.segmentation.classes])
+    names = {c.name for c in cfg.segmentation.classes}
+    for i, name in enumerate(cfg.selection.keep_out_classes):
+        if name not in names:
+            errs.append(
+                f"selection.keep_out_classes.{i}: {name!r} is not a segmentation class "
+                f"(classes: {', '.join(sorted(names))})"
+            )
     if "{}" not in cfg.segmentation.prompt_template:
         errs.append("segmentation.prompt_template: must contain {} for the class name")
     return errs

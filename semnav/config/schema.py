@@ -203,6 +203,18 @@ class SelectionConfig(Section):
     out_of_image_cost: float = Field(2.0, ge=0)  # waypoints behind the camera or off the image
     hysteresis: float = Field(0.5, ge=0)  # epsilon: switch only if J_new < J_curr - epsilon
     policy: Literal["async", "fixf"] = "async"
+    # Keep-out classes (this project's addition, semnav/selection/keepout.py): ground-level classes
+    # the robot must not enter (holes, ditches, water). Their pixels are put on the ground and
+    # remembered; a path segment (or its footprint's sides) that comes near one adds keep_out_cost
+    # to its c_j.
+    keep_out_classes: list[str] = Field(default_factory=lambda: ["hole"])
+    keep_out_cost: float = Field(20.0, ge=0)  # added to c_j of a segment that touches a cell
+    keep_out_margin_m: float = Field(0.6, ge=0)  # side lines' offset from the path [m]
+    keep_out_step_m: float = Field(0.25, gt=0)  # sample spacing along each segment [m]
+    keep_out_cell_m: float = Field(0.1, gt=0)  # remembered cells' size [m]
+    keep_out_memory_s: float = Field(10.0, ge=0)  # a cell is forgotten this long after last seen
+    keep_out_min_frames: int = Field(2, ge=1)  # a cell counts once seen in this many frames
+    keep_out_range_m: float = Field(10.0, gt=0)  # keep-out pixels farther on the ground are ignored
     scorers: list[ScorerConfig] = Field(
         default_factory=lambda: [ScorerConfig(name="semantic"), ScorerConfig(name="goal")]
     )

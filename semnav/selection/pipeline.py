@@ -17,6 +17,7 @@ from semnav.camera import CameraModel
 from semnav.selection.arcs import arc_fan
 from semnav.selection.collision import CollisionResult, FootprintMap, collision_filter, footprint_max_map
 from semnav.selection.elevation import ElevationMap, build_elevation_map
+from semnav.selection.keepout import KeepOutCells
 from semnav.selection.scoring import Scores, discounted_sum, goal_cost, score_candidates, select
 
 if TYPE_CHECKING:
@@ -71,6 +72,7 @@ def select_on_frame(
     cfg: RootConfig,
     candidates: ArrayLike | None = None,
     candidate_ok: ArrayLike | None = None,
+    keep_out: KeepOutCells | None = None,
 ) -> FrameSelection:
     """Run trajectory selection (Sec. III-B) on one frame.
 
@@ -81,12 +83,13 @@ def select_on_frame(
         goal_xy: (2,) goal in the base frame [m].
         candidates: (K, T, 2); None uses `default_candidates`.
         candidate_ok: (K,) generator-side feasibility (e.g. NaVAE's filters), ANDed in.
+        keep_out: keep-out cells seen in this frame, the base frame taken as the odometry frame.
     """
     trajs = default_candidates(cfg) if candidates is None else np.asarray(candidates, dtype=np.float64)
     emap = build_elevation_map(points_base, cfg.elevation, cfg.robot.height_m)
     fmap = footprint_max_map(emap, cfg.robot.footprint_m)
     col = collision_filter(trajs, fmap, cfg.collision)
-    scores = score_candidates(trajs, camera, cost_img, goal_xy, cfg.selection, emap)
+    scores = score_candidates(trajs, camera, cost_img, goal_xy, cfg.selection, emap, keep_out)
     feasible = col.feasible.copy()
     if candidate_ok is not None:
         ok = np.asarray(candidate_ok, dtype=bool)

@@ -15,6 +15,10 @@ The semantic cost of one candidate is
 where C_out (``out_of_image_cost``) is this project's addition: the paper does not say what an
 unseen waypoint costs. `semantic_terms` returns the per-waypoint c_j, which the plan switcher
 freezes once a waypoint is traversed.
+
+Keep-out classes are this project's second addition (`semnav.selection.keepout`): a segment that
+comes near a remembered keep-out cell (a hole seen in an earlier frame) adds ``keep_out_cost`` to
+its c_j.
 """
 
 from __future__ import annotations
@@ -27,7 +31,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from semnav.camera import CameraModel
+from semnav.geometry import Pose2D
 from semnav.selection.elevation import ElevationMap
+from semnav.selection.keepout import KeepOutCells, keep_out_hits
 
 if TYPE_CHECKING:
     from semnav.config.schema import ScorerConfig, SelectionConfig
@@ -263,6 +269,8 @@ def score_candidates(
     goal_xy: ArrayLike,
     cfg: SelectionConfig,
     emap: ElevationMap | None = None,
+    keep_out: KeepOutCells | None = None,
+    frame: Pose2D | None = None,
 ) -> Scores:
     """Score all K candidates: ground placement, projection, J(y'), J_goal and the other scorers.
 
@@ -273,6 +281,9 @@ def score_candidates(
         goal_xy: (2,) goal in the same base frame [m].
         cfg: gamma, alpha_1, alpha_2, C_u, T_occ, out-of-image cost and the scorer list.
         emap: elevation map for waypoint heights; None puts every waypoint on z = 0.
+        keep_out: remembered keep-out cells (odometry frame); None: none.
+        frame: the odometry pose whose base frame ``trajs_xy`` are in (None: the odometry frame);
+            paths start at its origin.
     """
     xy = _check_trajs(trajs_xy)
     g = np.asarray(goal_xy, dtype=np.float64)
@@ -280,6 +291,10 @@ def score_candidates(
         raise ValueError(f"goal_xy: expected a finite shape (2,), got {g.shape} {g.tolist()}")
     pixels = project_waypoints(place_on_ground(xy, emap), camera)
     terms = semantic_terms(sample_cost_image(cost_img, pixels, camera.image_shape), cfg)
+    if keep_out is not None and cfg.keep_out_cost > 0 and len(keep_out):
+        paths = np.concatenate([np.zeros((xy.shape[0], 1, 2)), xy], axis=1)  # (K, T+1, 2)
+        at = frame if frame is not None else Pose2D(0.0, 0.0, 0.0)
+        terms = terms + cfg.keep_out_cost * keep_out_hits(paths, keep_out, at, cfg)
     inp = ScoringInputs(xy, g, terms, cfg)
     total, by_name = combine(inp, cfg.scorers)
     return Scores(total, by_name, terms, pixels)

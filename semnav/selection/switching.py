@@ -20,6 +20,7 @@ from semnav.camera import CameraModel
 from semnav.geometry import Pose2D
 from semnav.selection.collision import FootprintMap, collision_filter
 from semnav.selection.elevation import ElevationMap
+from semnav.selection.keepout import KeepOutCells, keep_out_hits
 from semnav.selection.scoring import (
     Scores,
     ScoringInputs,
@@ -116,6 +117,7 @@ def reevaluate(
     emap: ElevationMap | None = None,
     fmap: FootprintMap | None = None,
     collision_cfg: CollisionConfig | None = None,
+    keep_out: KeepOutCells | None = None,
 ) -> Reevaluation:
     """Re-cost the executing plan on a new cost image (Sec. III-B.4).
 
@@ -123,7 +125,8 @@ def reevaluate(
     the image's capture) and re-read from ``cost_img``. With ``fmap`` and ``collision_cfg`` the
     remaining plan is also re-checked by Eq. (filtro-col); if it now collides its cost is inf, so
     any feasible new candidate replaces it. ``emap`` (in the base frame of ``pose``) sets waypoint
-    heights as in selection.
+    heights as in selection; ``keep_out`` adds the keep-out term to the re-read c_j as in
+    `score_candidates` (segment n starts at the last traversed waypoint, or the plan's origin).
     """
     n = traversed_count(plan, pose)
     wp = plan.waypoints_base(pose)  # (T, 2)
@@ -132,6 +135,10 @@ def reevaluate(
         ahead = wp[None, n:]  # (1, T - n, 2)
         pixels = project_waypoints(place_on_ground(ahead, emap), camera)
         terms[n:] = semantic_terms(sample_cost_image(cost_img, pixels, camera.image_shape), cfg)[0]
+        if keep_out is not None and cfg.keep_out_cost > 0 and len(keep_out):
+            start = wp[n - 1] if n > 0 else pose.to_base(plan.origin_odom)
+            path = np.concatenate([start[None, None], ahead], axis=1)  # (1, T - n + 1, 2)
+            terms[n:] += cfg.keep_out_cost * keep_out_hits(path, keep_out, pose, cfg)[0]
     feasible = True
     if fmap is not None and collision_cfg is not None and n < len(wp):
         feasible = bool(collision_filter(wp[None, n:], fmap, collision_cfg).feasible[0])

@@ -187,3 +187,10 @@ def test_cli_set_override_and_usage_errors():
     assert res.returncode == 2 and "rates.tasks.planner_hz: must be > 0 (got 0)" in res.stderr
     assert _cli().returncode == 2  # no subcommand: help, exit 2
     assert _cli("no-such-command").returncode == 2
+
+
+def test_keep_out_classes_must_be_segmentation_classes():
+    tree = base_tree()
+    tree["selection"]["keep_out_classes"] = ["hole", "water"]
+    (line,) = errors_for(tree)
+    assert line.startswith("selection.keep_out_classes.1: 'water' is not a segmentation class")

@@ -1,0 +1,186 @@
+"""Keep-out classes: ground-level classes the robot must not enter (holes, ditches, water).
+
+This is the project's addition to Sec. III-B.3. The paper's occlusion mask treats every class
+costlier than T_occ as an occluder, so a hole (cost 3) reads C_u = 2, the price of grass, and
+pixels are read only at the waypoints, ~1 m apart. A hole is also seen only for a moment: the
+camera's view starts ~1.25 m ahead, and a turning robot loses it to the side.
+
+So the keep-out pixels of each segmented frame (`keep_out_mask`, opened 3 x 3 so that isolated
+misread pixels drop out) are put on the ground plane (`KeepOutProjector`), kept in the odometry
+frame for ``keep_out_memory_s`` once seen in ``keep_out_min_frames`` frames (`KeepOutMemory`, cells
+of ``keep_out_cell_m``; a misread region lands elsewhere in every frame), and every candidate is
+checked against them along each segment and the footprint's two sides (`keep_out_hits`). A
+segment that touches one adds ``keep_out_cost`` to its c_j.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from semnav.camera import CameraModel
+from semnav.geometry import Pose2D
+from semnav.selection.costmap import class_index_image
+
+if TYPE_CHECKING:
+    from semnav.config.schema import SelectionConfig
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+_OPEN = np.ones((3, 3), np.uint8)
+
+
+def keep_out_mask(
+    probs: NDArray[np.floating], class_names: Sequence[str], keep_out: Iterable[str]
+) -> BoolArray | None:
+    """(h, w) True where the winning class of Eq. (vlm_costmap) is a keep-out class, at the
+    resolution of ``probs``, after a 3 x 3 opening (a region narrower than 3 map pixels is noise);
+    None when no keep-out class is among ``class_names`` (a prompt update may remove one)."""
+    if len(class_names) != probs.shape[0]:
+        raise ValueError(
+            f"class_names: expected {probs.shape[0]} names to match probs, got {len(class_names)}"
+        )
+    wanted = set(keep_out)
+    ids = [i for i, n in enumerate(class_names) if n in wanted]
+    if not ids:
+        return None
+    raw = np.isin(class_index_image(probs), ids).astype(np.uint8)
+    return cv2.morphologyEx(raw, cv2.MORPH_OPEN, _OPEN).astype(bool)
+
+
+class KeepOutProjector:
+    """Mask pixels -> base-frame ground points: the rays through every camera pixel a mask pixel
+    covers (a coarse map pixel far away spans many cells), met with z = 0 (the robot's ground plane,
+    as `place_on_ground` without an elevation map), within ``range_m``."""
+
+    def __init__(self, camera: CameraModel, range_m: float):
+        self.camera = camera
+        self.range_m = float(range_m)
+        self._grids: dict[tuple[int, int], tuple[FloatArray, BoolArray]] = {}
+
+    def _grid(self, hw: tuple[int, int]) -> tuple[FloatArray, BoolArray]:
+        """(h, w, S, 2) ground points of each map pixel's S camera pixels and (h, w, S) validity."""
+        if hw not in self._grids:
+            h, w = hw
+            H, W = self.camera.image_shape
+            sv, su = max(1, -(-H // h)), max(1, -(-W // w))  # camera pixels per map pixel (ceil)
+            fv = (np.arange(h)[:, None] + (np.arange(sv) + 0.5)[None] / sv).ravel()  # (h sv,)
+            fu = (np.arange(w)[:, None] + (np.arange(su) + 0.5)[None] / su).ravel()  # (w su,)
+            uu, vv = np.meshgrid(fu * (W / w) - 0.5, fv * (H / h) - 0.5)  # (h sv, w su)
+            rays = self.camera.pixel_rays(np.stack([uu.ravel(), vv.ravel()], axis=1))  # (h sv w su, 3)
+            c = self.camera.center_robot
+            down = rays[:, 2] < -1e-6
+            t = np.where(down, -c[2] / np.where(down, rays[:, 2], -1.0), 0.0)
+            xy = c[:2] + t[:, None] * rays[:, :2]
+            ok = down & (np.hypot(xy[:, 0], xy[:, 1]) <= self.range_m)
+            xy = xy.reshape(h, sv, w, su, 2).transpose(0, 2, 1, 3, 4).reshape(h, w, sv * su, 2)
+            ok = ok.reshape(h, sv, w, su).transpose(0, 2, 1, 3).reshape(h, w, sv * su)
+            self._grids[hw] = (xy, ok)
+        return self._grids[hw]
+
+    def ground_points(self, mask: BoolArray) -> FloatArray:
+        """(M, 2) base-frame ground points [m] under the True pixels of ``mask`` (h, w)."""
+        xy, ok = self._grid(tuple(mask.shape))  # type: ignore[arg-type]
+        return xy[mask][ok[mask]]
+
+
+@dataclass(frozen=True)
+class KeepOutCells:
+    """Confirmed keep-out cells of the odometry frame's grid and when each was last seen."""
+
+    ij: NDArray[np.int64]  # (M, 2) cell indices: floor(odom xy / cell_m)
+    seen_s: FloatArray  # (M,) [s]
+    cell_m: float
+
+    @staticmethod
+    def empty(cell_m: float = 0.1) -> KeepOutCells:
+        return KeepOutCells(np.zeros((0, 2), np.int64), np.zeros(0), cell_m)
+
+    def __len__(self) -> int:
+        return len(self.seen_s)
+
+    @property
+    def xy_odom(self) -> FloatArray:
+        """(M, 2) cell centres in the odometry frame [m]."""
+        return (self.ij + 0.5) * self.cell_m
+
+
+class KeepOutMemory:
+    """Keep-out ground cells in the odometry frame, each kept ``memory_s`` after it was last seen.
+
+    A cell counts once it was seen in ``min_frames`` frames: a misread region (a shadow read as a
+    hole) lands somewhere else in every frame, a real hole in the same place. Owned by the
+    segmentation task; every frame's `update` returns an immutable `KeepOutCells`.
+    """
+
+    def __init__(self, cell_m: float, memory_s: float, min_frames: int = 2):
+        self.cell_m = float(cell_m)
+        self.memory_s = float(memory_s)
+        self.min_frames = int(min_frames)
+        self._ij = np.zeros((0, 2), np.int64)
+        self._seen = np.zeros(0)
+        self._count = np.zeros(0, np.int64)
+
+    def update(self, points_base: ArrayLike, pose: Pose2D, now_s: float) -> KeepOutCells:
+        """Add ground points seen from ``pose`` (base frame, (M, 2)) at ``now_s``; drop old cells."""
+        p = np.asarray(points_base, dtype=np.float64).reshape(-1, 2)
+        new = np.unique(np.floor(pose.to_odom(p) / self.cell_m).astype(np.int64), axis=0)  # (M', 2)
+        ij = np.concatenate([self._ij, new])
+        seen = np.concatenate([self._seen, np.full(len(new), float(now_s))])
+        count = np.concatenate([self._count, np.ones(len(new), np.int64)])
+        order = np.lexsort((seen, ij[:, 1], ij[:, 0]))  # by cell, then time
+        ij, seen, count = ij[order], seen[order], count[order]
+        first = np.ones(len(ij), bool)
+        first[1:] = (ij[1:] != ij[:-1]).any(axis=1)
+        run = np.cumsum(first) - 1  # a cell's rows form one run: at most 2 (old, new)
+        last = np.ones(len(ij), bool)
+        last[:-1] = first[1:]
+        total = np.bincount(run, weights=count).astype(np.int64)
+        ij, seen, count = ij[last], seen[last], total
+        keep = seen >= now_s - self.memory_s
+        self._ij, self._seen, self._count = ij[keep], seen[keep], count[keep]
+        ok = self._count >= self.min_frames
+        return KeepOutCells(self._ij[ok], self._seen[ok], self.cell_m)
+
+
+def keep_out_hits(
+    polylines_xy: ArrayLike, cells: KeepOutCells, frame: Pose2D, cfg: SelectionConfig
+) -> BoolArray:
+    """Which segments come near a keep-out cell, (K, T).
+
+    Args:
+        polylines_xy: (K, T+1, 2): where each path starts, then its T waypoints, in the base frame
+            of ``frame`` (an odometry pose) [m].
+        cells: the remembered keep-out cells (odometry frame).
+    Segment j (point j-1 to waypoint j) is sampled every <= ``keep_out_step_m`` on the path and on
+    two lines ``keep_out_margin_m`` to either side; it hits when a sample falls in a cell.
+    """
+    p = np.asarray(polylines_xy, dtype=np.float64)[..., :2]
+    if p.ndim != 3 or p.shape[1] < 2:
+        raise ValueError(f"polylines_xy: expected shape (K, T+1, 2), got {p.shape}")
+    K, T = p.shape[0], p.shape[1] - 1
+    if len(cells) == 0:
+        return np.zeros((K, T), bool)
+    seg = p[:, 1:] - p[:, :-1]  # (K, T, 2)
+    length = np.hypot(seg[..., 0], seg[..., 1])  # (K, T)
+    n = max(1, int(np.ceil(float(length.max(initial=0.0)) / cfg.keep_out_step_m)))
+    frac = np.arange(1, n + 1) / n  # (n,)
+    normal = np.stack([-seg[..., 1], seg[..., 0]], axis=-1) / np.maximum(length, 1e-9)[..., None]
+    side = np.array([0.0, -cfg.keep_out_margin_m, cfg.keep_out_margin_m])  # (3,)
+    along = p[:, :-1, None, :] + frac[:, None] * seg[:, :, None, :]  # (K, T, n, 2)
+    pts = along[:, :, :, None, :] + side[:, None] * normal[:, :, None, None, :]  # (K, T, n, 3, 2)
+    q = np.floor(frame.to_odom(pts.reshape(-1, 2)) / cells.cell_m).astype(np.int64)  # (K T n 3, 2)
+    lo = cells.ij.min(axis=0)
+    grid = np.zeros(tuple(cells.ij.max(axis=0) - lo + 1), bool)
+    grid[cells.ij[:, 0] - lo[0], cells.ij[:, 1] - lo[1]] = True
+    q -= lo
+    inside = (q >= 0).all(axis=1) & (q[:, 0] < grid.shape[0]) & (q[:, 1] < grid.shape[1])
+    hit = np.zeros(len(q), bool)
+    hit[inside] = grid[q[inside, 0], q[inside, 1]]
+    return hit.reshape(K, T, 3 * n).any(axis=2)
