@@ -93,3 +93,18 @@ def box_world(opening: bool) -> tuple[World, tuple[float, float, float], tuple[f
 def open_front(w: World) -> None:
     """Knock down the front wall of `box_world` (in place: the simulator sees it at once)."""
     paint(w, 6.5, 7.0, 7.0, 13.0, SimClass.PAVEMENT)
+
+
+def hole_world() -> tuple[World, tuple[float, float, float], tuple[float, float]]:
+    """40 m x 24 m of grass with a 3 m x 3 m hole, 2 m deep, on the straight line; goal 32 m away.
+
+    Grass costs C_u (2), as much as the paper's occlusion mask makes a hole pixel cost, so only the
+    keep-out term tells the two apart.
+    """
+    w = flat_world(40.0, 24.0, SimClass.GRASS)
+    r = w.resolution_m
+    i0, i1, j0, j1 = round(10.5 / r), round(13.5 / r), round(18.0 / r), round(21.0 / r)
+    w.ground_m[i0:i1, j0:j1] = -2.0
+    w.surface_m[i0:i1, j0:j1] = -2.0
+    w.cls[i0:i1, j0:j1] = int(SimClass.HOLE)
+    return w, (4.0, 12.0, 0.0), (36.0, 12.0)

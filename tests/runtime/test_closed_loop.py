@@ -14,6 +14,7 @@ from tests.runtime.helpers import fast_config
 from tests.runtime.scenes import (
     box_world,
     class_fraction,
+    hole_world,
     obstacle_world,
     open_front,
     pavement_vs_grass_world,
@@ -30,6 +31,18 @@ def test_reaches_goal_40m_away_around_an_obstacle() -> None:
     at_wall = (xy[:, 0] > 19.5) & (xy[:, 0] < 21.5)
     assert at_wall.any() and np.all(np.abs(xy[at_wall, 1] - 15.0) > 4.0)
     assert r.path_length_m < 1.5 * 40.0
+
+
+def test_goes_round_a_hole_it_drives_into_without_the_keep_out_term() -> None:
+    world, start, goal = hole_world()
+    r = run_episode(fast_config(), world, start, goal, timeout_s=120.0)
+    assert r.reached and r.collisions == 0, r.summary()
+    xy = r.path[:, 1:]
+    # The hole spans x in [18, 21], y in [10.5, 13.5]: passed with the footprint (0.45 m) clear.
+    at_hole = (xy[:, 0] > 17.5) & (xy[:, 0] < 21.5)
+    assert at_hole.any() and np.all(np.abs(xy[at_hole, 1] - 12.0) > 1.5 + 0.45)
+    paper = run_episode(fast_config("selection.keep_out_classes=[]"), world, start, goal, timeout_s=120.0)
+    assert paper.reason == "collision" and paper.collision_with == "hole", paper.summary()
 
 
 def _grass_run(grass_cost: float):
