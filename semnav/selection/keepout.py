@@ -90,17 +90,23 @@ class KeepOutProjector:
         return xy[mask][ok[mask]]
 
 
+def _cell_keys(ij: NDArray[np.int64]) -> NDArray[np.int64]:
+    """(M, 2) cell indices -> (M,) one int64 each (row in the high 32 bits), for sorting and
+    membership tests without a dense grid (odometry can run far from its origin)."""
+    return (ij[:, 0] << 32) + (ij[:, 1] & 0xFFFFFFFF)
+
+
 @dataclass(frozen=True)
 class KeepOutCells:
     """Confirmed keep-out cells of the odometry frame's grid and when each was last seen."""
 
-    ij: NDArray[np.int64]  # (M, 2) cell indices: floor(odom xy / cell_m)
+    keys: NDArray[np.int64]  # (M,) sorted `_cell_keys` of floor(odom xy / cell_m)
     seen_s: FloatArray  # (M,) [s]
     cell_m: float
 
     @staticmethod
     def empty(cell_m: float = 0.1) -> KeepOutCells:
-        return KeepOutCells(np.zeros((0, 2), np.int64), np.zeros(0), cell_m)
+        return KeepOutCells(np.zeros(0, np.int64), np.zeros(0), cell_m)
 
     def __len__(self) -> int:
         return len(self.seen_s)
@@ -108,7 +114,9 @@ class KeepOutCells:
     @property
     def xy_odom(self) -> FloatArray:
         """(M, 2) cell centres in the odometry frame [m]."""
-        return (self.ij + 0.5) * self.cell_m
+        i = self.keys >> 32
+        j = (self.keys & 0xFFFFFFFF).astype(np.uint32).astype(np.int32)  # the low half, signed
+        return (np.stack([i, j], axis=1) + 0.5) * self.cell_m
 
 
 class KeepOutMemory:
@@ -123,30 +131,26 @@ class KeepOutMemory:
         self.cell_m = float(cell_m)
         self.memory_s = float(memory_s)
         self.min_frames = int(min_frames)
-        self._ij = np.zeros((0, 2), np.int64)
+        self._keys = np.zeros(0, np.int64)  # sorted
         self._seen = np.zeros(0)
         self._count = np.zeros(0, np.int64)
 
     def update(self, points_base: ArrayLike, pose: Pose2D, now_s: float) -> KeepOutCells:
         """Add ground points seen from ``pose`` (base frame, (M, 2)) at ``now_s``; drop old cells."""
         p = np.asarray(points_base, dtype=np.float64).reshape(-1, 2)
-        new = np.unique(np.floor(pose.to_odom(p) / self.cell_m).astype(np.int64), axis=0)  # (M', 2)
-        ij = np.concatenate([self._ij, new])
-        seen = np.concatenate([self._seen, np.full(len(new), float(now_s))])
-        count = np.concatenate([self._count, np.ones(len(new), np.int64)])
-        order = np.lexsort((seen, ij[:, 1], ij[:, 0]))  # by cell, then time
-        ij, seen, count = ij[order], seen[order], count[order]
-        first = np.ones(len(ij), bool)
-        first[1:] = (ij[1:] != ij[:-1]).any(axis=1)
-        run = np.cumsum(first) - 1  # a cell's rows form one run: at most 2 (old, new)
-        last = np.ones(len(ij), bool)
-        last[:-1] = first[1:]
-        total = np.bincount(run, weights=count).astype(np.int64)
-        ij, seen, count = ij[last], seen[last], total
+        new = np.unique(_cell_keys(np.floor(pose.to_odom(p) / self.cell_m).astype(np.int64)))
+        keys = np.union1d(self._keys, new)  # sorted
+        seen = np.full(len(keys), -np.inf)
+        count = np.zeros(len(keys), np.int64)
+        old = np.searchsorted(keys, self._keys)
+        seen[old], count[old] = self._seen, self._count
+        at = np.searchsorted(keys, new)
+        seen[at] = float(now_s)
+        count[at] += 1
         keep = seen >= now_s - self.memory_s
-        self._ij, self._seen, self._count = ij[keep], seen[keep], count[keep]
+        self._keys, self._seen, self._count = keys[keep], seen[keep], count[keep]
         ok = self._count >= self.min_frames
-        return KeepOutCells(self._ij[ok], self._seen[ok], self.cell_m)
+        return KeepOutCells(self._keys[ok], self._seen[ok], self.cell_m)
 
 
 def keep_out_hits(
@@ -175,12 +179,6 @@ def keep_out_hits(
     side = np.array([0.0, -cfg.keep_out_margin_m, cfg.keep_out_margin_m])  # (3,)
     along = p[:, :-1, None, :] + frac[:, None] * seg[:, :, None, :]  # (K, T, n, 2)
     pts = along[:, :, :, None, :] + side[:, None] * normal[:, :, None, None, :]  # (K, T, n, 3, 2)
-    q = np.floor(frame.to_odom(pts.reshape(-1, 2)) / cells.cell_m).astype(np.int64)  # (K T n 3, 2)
-    lo = cells.ij.min(axis=0)
-    grid = np.zeros(tuple(cells.ij.max(axis=0) - lo + 1), bool)
-    grid[cells.ij[:, 0] - lo[0], cells.ij[:, 1] - lo[1]] = True
-    q -= lo
-    inside = (q >= 0).all(axis=1) & (q[:, 0] < grid.shape[0]) & (q[:, 1] < grid.shape[1])
-    hit = np.zeros(len(q), bool)
-    hit[inside] = grid[q[inside, 0], q[inside, 1]]
+    ij = np.floor(frame.to_odom(pts.reshape(-1, 2)) / cells.cell_m).astype(np.int64)  # (K T n 3, 2)
+    hit = np.isin(_cell_keys(ij), cells.keys)
     return hit.reshape(K, T, 3 * n).any(axis=2)

@@ -152,3 +152,20 @@ def test_keep_out_mask_opens_away_isolated_pixels() -> None:
     assert keep_out_mask(probs, ("pavement", "grass", "tree"), ["hole"]) is None
     with pytest.raises(ValueError, match="expected 3 names"):
         keep_out_mask(probs, ("pavement", "hole"), ["hole"])
+
+
+def test_memory_matches_a_per_cell_dictionary() -> None:
+    rng = np.random.default_rng(3)
+    mem = KeepOutMemory(0.5, memory_s=2.0, min_frames=2)
+    ref: dict[tuple[int, int], tuple[float, int]] = {}  # cell -> (last seen, frames seen)
+    for k in range(30):
+        now = 0.4 * k
+        pose = Pose2D(*rng.uniform(-5, 5, 2), rng.uniform(-np.pi, np.pi))
+        pts = rng.uniform(-3, 3, (int(rng.integers(0, 40)), 2))
+        got = mem.update(pts, pose, now)
+        for c in {tuple(int(v) for v in ij) for ij in np.floor(pose.to_odom(pts) / 0.5)}:
+            ref[c] = (now, ref.get(c, (now, 0))[1] + 1)
+        ref = {c: v for c, v in ref.items() if v[0] >= now - 2.0}
+        want = sorted(c for c, (_, n) in ref.items() if n >= 2)
+        have = sorted(tuple(int(v) for v in ij) for ij in np.floor(got.xy_odom / 0.5))
+        assert have == want
