@@ -237,6 +237,8 @@ safety:
 recovery:
   angle_deg: 90.0
   yaw_rate_radps: 0.6
+  stuck_s: 15.0               # also turn when a followed plan moved the robot < stuck_distance_m in this long
+  stuck_distance_m: 0.3
 
 goal:
   tolerance_m: 1.5

@@ -78,6 +78,7 @@ class GeneratorTask(Task):
         self.generated_waypoints = 0
         self.last_feasible = 0
         self._recovery_id = 0
+        self._anchor: tuple[float, tuple[float, float]] | None = None  # (time, odom xy) for `_stuck`
 
     def snapshot(self, now: float) -> Any:
         obs: Observation | None = self.board["observation"].value
@@ -143,14 +144,14 @@ class GeneratorTask(Task):
         self.last_feasible = int(cands.feasible.sum())
         self.board["candidates"].write(cands)
         if decision.plan is None:
-            self.recoveries += 1
-            self._recovery_id += 1
-            theta = obs.goal_polar[1] if obs.goal_polar else 1.0
-            angle = math.copysign(math.radians(self.cfg.recovery.angle_deg), theta if theta != 0 else 1.0)
-            self.board["recovery"].write(RecoveryRequest(self._recovery_id, angle, now))
+            self._request_recovery(obs, now)
             self.log.warning(
                 "no feasible candidate: recovery", recoveries=self.recoveries, k=len(cands.feasible)
             )
+            return
+        if self._stuck(obs, now):
+            self._request_recovery(obs, now)
+            self.log.warning("stuck: no progress along the plan, recovery", recoveries=self.recoveries)
             return
         if decision.switched:
             self.switches += 1
@@ -161,6 +162,25 @@ class GeneratorTask(Task):
                 feasible=self.last_feasible,
             )
         self.board["plan"].write(decision.plan)
+
+    def _request_recovery(self, obs: Observation, now: float) -> None:
+        """Ask the control task to turn in place by the configured angle, toward the goal's side."""
+        self.recoveries += 1
+        self._recovery_id += 1
+        self._anchor = None
+        theta = obs.goal_polar[1] if obs.goal_polar else 1.0
+        angle = math.copysign(math.radians(self.cfg.recovery.angle_deg), theta if theta != 0 else 1.0)
+        self.board["recovery"].write(RecoveryRequest(self._recovery_id, angle, now))
+
+    def _stuck(self, obs: Observation, now: float) -> bool:
+        """True when the robot, following a plan, has moved less than ``recovery.stuck_distance_m``
+        from where it stood ``recovery.stuck_s`` ago (checked at each generator step)."""
+        rc = self.cfg.recovery
+        here = (obs.pose.x_m, obs.pose.y_m)
+        if self._anchor is None or math.dist(here, self._anchor[1]) > rc.stuck_distance_m:
+            self._anchor = (now, here)
+            return False
+        return now - self._anchor[0] >= rc.stuck_s
 
     def status(self) -> dict[str, Any]:
         return {

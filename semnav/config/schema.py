@@ -429,6 +429,10 @@ class SafetyConfig(Section):
 class RecoveryConfig(Section):
     angle_deg: float = Field(90.0, gt=0)
     yaw_rate_radps: float = Field(0.6, gt=0)
+    # Also turn when a plan is followed but the robot has moved less than stuck_distance_m in
+    # stuck_s (the local planner finds no admissible motion toward a plan the filter passes).
+    stuck_s: float = Field(15.0, gt=0)
+    stuck_distance_m: float = Field(0.3, ge=0)
 
 
 class GoalConfig(Section):
