@@ -1,9 +1,10 @@
 """Segmentation, at f_clip (2.5 Hz): the latest camera image -> the cost image slot.
 
 The backend is CLIPSeg (the paper) or, in simulation only and only when configured, the oracle
-segmenter. The keep-out classes' pixels are put on the ground and remembered here
-(`semnav.selection.keepout`); the remembered cells travel with the cost image. The cost image is stamped with the odometry pose at capture, so the scorers can project
-candidates expressed in a later base frame into the image that was actually seen.
+segmenter. The cost image is stamped with the odometry pose at capture, so the scorers can project
+candidates expressed in a later base frame into the image that was actually seen. The keep-out
+classes' pixels are put on the ground and remembered here (`semnav.selection.keepout`); the
+remembered cells travel with the cost image.
 """
 
 from __future__ import annotations

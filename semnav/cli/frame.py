@@ -662,9 +662,9 @@ def _frame(args: argparse.Namespace) -> int:
         mask = keep_out_mask(seg_result.probs, seg_result.class_names, sc.keep_out_classes)
         if mask is not None:
             seen = KeepOutProjector(camera, sc.keep_out_range_m).ground_points(mask)
-            keep_out = KeepOutMemory(sc.keep_out_cell_m, sc.keep_out_memory_s).update(
-                seen, Pose2D(0, 0, 0), 0.0
-            )
+            one_frame = KeepOutMemory(sc.keep_out_cell_m, sc.keep_out_memory_s, min_frames=1)
+            keep_out = one_frame.update(seen, Pose2D(0, 0, 0), 0.0)  # one frame: nothing to confirm
+            print(f"keep-out: {len(keep_out)} ground cells of {', '.join(sc.keep_out_classes)}")
         note = f"cost map: {seg_result.backend_name}"
         timing = ", ".join(f"{k} {v:.0f}" for k, v in seg_result.timings_ms.items())
         print(

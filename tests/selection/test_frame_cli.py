@@ -142,6 +142,30 @@ def test_oracle_segmenter_from_gt_classes_file(frame: dict[str, Path], tmp_path:
     assert sel["semantic_cost"] < max(c["semantic_cost"] for c in doc["candidates"])
 
 
+def test_a_hole_in_view_costs_the_paths_over_it(frame: dict[str, Path], tmp_path: Path, capsys) -> None:
+    from semnav.sim.classes import CLASS_NAMES
+
+    gt = np.full((480, 640), CLASS_NAMES.index("pavement"), np.uint8)
+    gt[300:350, 380:470] = CLASS_NAMES.index("hole")  # on the ground ahead, right of the centre line
+    cv2.imwrite(str(tmp_path / "gt.png"), gt)
+    args = (
+        "--calib", str(frame["calib_yaml"]), "--segmenter", "oracle", "--gt-classes", str(tmp_path / "gt.png"),
+        "--set", "segmentation.oracle.pixel_flip_prob=0", "--set", "segmentation.oracle.blobs_per_frame=0",
+        "--set", "segmentation.oracle.confusion_prob=0",
+    )  # fmt: skip
+    holed = _run(frame, tmp_path, *args)
+    out = capsys.readouterr().out
+    n_cells = int(out.split("keep-out: ")[1].split()[0])
+    assert n_cells > 50
+    paper = _run(frame, tmp_path, *args, "--set", "selection.keep_out_classes=[]")
+    assert "keep-out:" not in capsys.readouterr().out
+    sem = np.array([c["semantic_cost"] for c in holed["candidates"]])
+    sem_paper = np.array([c["semantic_cost"] for c in paper["candidates"]])
+    over = sem > sem_paper + 1.0  # the candidates whose path crosses the hole pay the keep-out cost
+    assert 0 < over.sum() < len(sem)
+    assert not over[holed["selected"]]
+
+
 def test_oracle_needs_ground_truth(frame: dict[str, Path], tmp_path: Path, capsys) -> None:
     rc = main(
         ["frame", "--cloud", str(frame["cloud"]), "--image", str(frame["image"]), "--calib",
