@@ -1,4 +1,5 @@
-"""Bench cases of trajectory selection (Sec. III-B): `elevation_map`, `collision_filter`, `costs`.
+"""Bench cases of trajectory selection (Sec. III-B): `elevation_map`, `collision_filter`, `costs`,
+and this project's `keep_out`.
 
 elevation_map     An OS1-64-sized scan (64 beams x 2,048 columns = 131,072 points, 2% NaN dropouts)
                   in the base frame -> max-height map, 18 m x 18 m at 0.1 m (build_elevation_map).
@@ -13,6 +14,11 @@ costs             The cost map from C = 8 class maps at the segmenter's output s
                   mask, J_goal, the scorer sum and the feasible argmin. Baseline: np.argmax over the
                   classes, then a per-trajectory loop (project its waypoints, per-waypoint terms,
                   goal cost) and a Python min.
+keep_out          Ours, not the paper's: one frame's keep-out pixels (a 1.5 m x 1.5 m hole 4-6 m ahead,
+                  a 160 x 120 class map as the oracle's) put on the ground, merged into a memory
+                  that holds the 10 frames before, and the 200 x 12 candidates' segments and side
+                  lines looked up in it. Baseline: a Python dict of cells updated point by point,
+                  and a per-candidate, per-sample loop of set look-ups.
 The fast path and its baseline are checked to agree before timing.
 """
 
@@ -26,10 +32,12 @@ import numpy as np
 from semnav.bench import BenchCase, BenchContext, Fn
 from semnav.camera import CameraModel
 from semnav.config.schema import RootConfig
+from semnav.geometry import Pose2D
 from semnav.selection.arcs import arc_fan
 from semnav.selection.collision import collision_filter, footprint_max_map
 from semnav.selection.costmap import cost_image
 from semnav.selection.elevation import ElevationMap, build_elevation_map, grid_shape
+from semnav.selection.keepout import KeepOutMemory, KeepOutProjector, keep_out_hits
 from semnav.selection.scoring import score_candidates, select
 
 SPEEDS_MPS = (0.5, 1.0, 1.5, 2.0)
@@ -247,6 +255,99 @@ def _costs_setup(ctx: BenchContext) -> tuple[Fn, Fn]:
     return fast, lambda: costs_loop(probs, class_costs, trajs, feasible, camera, emap, goal, cfg)
 
 
+def _ground_rect_mask(
+    camera: CameraModel, hw: tuple[int, int], x: tuple[float, float], y: tuple[float, float]
+):
+    """(h, w) map pixels whose centre ray meets the ground inside the base-frame rectangle."""
+    h, w = hw
+    H, W = camera.image_shape
+    uu, vv = np.meshgrid((np.arange(w) + 0.5) * W / w - 0.5, (np.arange(h) + 0.5) * H / h - 0.5)
+    rays = camera.pixel_rays(np.stack([uu.ravel(), vv.ravel()], axis=1))
+    c = camera.center_robot
+    down = rays[:, 2] < -1e-6
+    t = np.where(down, -c[2] / np.where(down, rays[:, 2], -1.0), 0.0)
+    gx, gy = c[0] + t * rays[:, 0], c[1] + t * rays[:, 1]
+    return (down & (gx > x[0]) & (gx < x[1]) & (gy > y[0]) & (gy < y[1])).reshape(h, w)
+
+
+def keep_out_loop(
+    cells: dict[tuple[int, int], tuple[float, int]],
+    points: np.ndarray,
+    pose: Pose2D,
+    now: float,
+    trajs: np.ndarray,
+    n_samples: int,
+    cfg: RootConfig,
+) -> np.ndarray:
+    """Baseline of the keep-out term: update the {cell: (last seen, frames)} dict point by point,
+    then per candidate, per segment, per sample and side line, a set look-up. (K, T) hits."""
+    sc = cfg.selection
+    res = sc.keep_out_cell_m
+    seen = {(math.floor(x / res), math.floor(y / res)) for x, y in pose.to_odom(points)}
+    for cell in seen:
+        cells[cell] = (now, cells.get(cell, (now, 0))[1] + 1)
+    live = {
+        c for c, (t, n) in cells.items() if t >= now - sc.keep_out_memory_s and n >= sc.keep_out_min_frames
+    }
+    c, s_ = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+    K, T, _ = trajs.shape
+    hits = np.zeros((K, T), bool)
+    for i in range(K):
+        ax, ay = 0.0, 0.0
+        for j in range(T):
+            bx, by = float(trajs[i, j, 0]), float(trajs[i, j, 1])
+            dx, dy = bx - ax, by - ay
+            length = max(math.hypot(dx, dy), 1e-9)
+            nx, ny = -dy / length, dx / length
+            for f in range(1, n_samples + 1):
+                px, py = ax + f / n_samples * dx, ay + f / n_samples * dy
+                for side in (0.0, -sc.keep_out_margin_m, sc.keep_out_margin_m):
+                    qx, qy = px + side * nx, py + side * ny
+                    ox, oy = pose.x_m + c * qx - s_ * qy, pose.y_m + s_ * qx + c * qy
+                    if (math.floor(ox / res), math.floor(oy / res)) in live:
+                        hits[i, j] = True
+            ax, ay = bx, by
+    return hits
+
+
+def _keep_out_setup(ctx: BenchContext) -> tuple[Fn, Fn]:
+    cfg = ctx.cfg
+    sc = cfg.selection
+    camera = CameraModel.from_config(cfg.camera)
+    trajs = _candidates(cfg)
+    proj = KeepOutProjector(camera, sc.keep_out_range_m)
+    hole_odom = ((6.5, 8.0), (-0.75, 0.75))  # fixed on the ground; the robot drives toward it
+    frames = []
+    for k in range(11):
+        pose = Pose2D(0.4 * k, 0.0, 0.0)
+        x = (hole_odom[0][0] - pose.x_m, hole_odom[0][1] - pose.x_m)
+        frames.append(
+            (proj.ground_points(_ground_rect_mask(camera, (120, 160), x, hole_odom[1])), pose, 0.4 * k)
+        )
+    memory = KeepOutMemory(sc.keep_out_cell_m, sc.keep_out_memory_s, sc.keep_out_min_frames)
+    cells: dict[tuple[int, int], tuple[float, int]] = {}
+    for pts, pose, now in frames[:-1]:
+        memory.update(pts, pose, now)
+        keep_out_loop(cells, pts, pose, now, trajs[:1], 1, cfg)
+    pts, pose, now = frames[-1]
+    paths = np.concatenate([np.zeros((len(trajs), 1, 2)), trajs], axis=1)
+    seg = np.diff(paths, axis=1)
+    n_samples = max(1, math.ceil(float(np.hypot(seg[..., 0], seg[..., 1]).max()) / sc.keep_out_step_m))
+
+    def fast() -> np.ndarray:
+        return keep_out_hits(paths, memory.update(pts, pose, now), pose, sc)
+
+    def baseline() -> np.ndarray:
+        return keep_out_loop(dict(cells), pts, pose, now, trajs, n_samples, cfg)
+
+    got, want = fast(), baseline()
+    if not np.array_equal(got, want):
+        raise AssertionError("keep_out: fast path and baseline disagree")
+    if got.all() or not got.any():
+        raise AssertionError("keep_out: the bench scene should have candidates over the hole and clear of it")
+    return fast, baseline
+
+
 CASES: list[BenchCase] = [
     BenchCase(
         "elevation_map",
@@ -268,5 +369,12 @@ CASES: list[BenchCase] = [
         _costs_setup,
         notes="C=8 class maps at 352x352 -> 640x480 cost image; projection, J, J_goal, argmin for K=200",
         baseline_repeats=6,
+    ),
+    BenchCase(
+        "keep_out",
+        "dict of cells + per-sample Python loop",
+        _keep_out_setup,
+        notes="ours: a hole's pixels on the ground, memory of 11 frames, K=200 x 12 segments x 3 lines",
+        baseline_repeats=3,
     ),
 ]

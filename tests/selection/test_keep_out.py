@@ -169,3 +169,15 @@ def test_memory_matches_a_per_cell_dictionary() -> None:
         want = sorted(c for c, (_, n) in ref.items() if n >= 2)
         have = sorted(tuple(int(v) for v in ij) for ij in np.floor(got.xy_odom / 0.5))
         assert have == want
+
+
+def test_bench_case_agrees_with_its_baseline(tmp_path) -> None:
+    """`semnav bench --only keep_out` runs (its set-up checks the fast path against the loop)."""
+    import json
+
+    from semnav.cli import main
+
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--only", "keep_out", "--repeats", "1", "--json", str(out)]) == 0
+    row = json.loads(out.read_text())["modules"]["keep_out"]
+    assert row["ms"] > 0 and row["baseline_ms"] > 0 and row["baseline"].startswith("dict of cells")
