@@ -36,6 +36,8 @@ class SegmentationTask(Task):
         self.segmenter = segmenter
         self._image_seq = 0
         self.frames = 0
+        self.keep_out_cells = 0
+        self.keep_out_frames = 0
         self.backend = segmenter.backend_name
         sel = cfg.selection
         self.keep_out_classes = tuple(sel.keep_out_classes)
@@ -68,8 +70,15 @@ class SegmentationTask(Task):
         if outputs is None:
             return
         self.frames += 1
+        self.keep_out_cells = len(outputs.keep_out)
+        self.keep_out_frames += self.keep_out_cells > 0
         # Stamp at publish time (the modelled/measured latency after capture).
         self.board["cost_image"].write(outputs)
 
     def status(self) -> dict[str, Any]:
-        return {"backend": self.backend, "frames": self.frames}
+        return {
+            "backend": self.backend,
+            "frames": self.frames,
+            "keep_out_cells": self.keep_out_cells,  # remembered after the latest frame
+            "keep_out_frames": self.keep_out_frames,  # frames after which any were remembered
+        }

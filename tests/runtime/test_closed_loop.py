@@ -41,8 +41,12 @@ def test_goes_round_a_hole_it_drives_into_without_the_keep_out_term() -> None:
     # The hole spans x in [18, 21], y in [10.5, 13.5]: passed with the footprint (0.45 m) clear.
     at_hole = (xy[:, 0] > 17.5) & (xy[:, 0] < 21.5)
     assert at_hole.any() and np.all(np.abs(xy[at_hole, 1] - 12.0) > 1.5 + 0.45)
+    assert (
+        r.status["tasks"]["segmentation"]["keep_out_frames"] >= 5
+    )  # the hole was remembered, frame after frame
     paper = run_episode(fast_config("selection.keep_out_classes=[]"), world, start, goal, timeout_s=120.0)
     assert paper.reason == "collision" and paper.collision_with == "hole", paper.summary()
+    assert paper.status["tasks"]["segmentation"]["keep_out_frames"] == 0
 
 
 def _grass_run(grass_cost: float):
