@@ -104,10 +104,6 @@ class KeepOutCells:
     seen_s: FloatArray  # (M,) [s]
     cell_m: float
 
-    @staticmethod
-    def empty(cell_m: float = 0.1) -> KeepOutCells:
-        return KeepOutCells(np.zeros(0, np.int64), np.zeros(0), cell_m)
-
     def __len__(self) -> int:
         return len(self.seen_s)
 
