@@ -11,8 +11,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from runtime.slots import SlotBoard
 from runtime.state import CostImage, PoseHistory
 from runtime.task import Task
@@ -20,7 +18,7 @@ from semnav.camera import CameraModel
 from semnav.config.schema import RootConfig
 from semnav.geometry import Pose2D
 from semnav.perception.segmenter import Segmenter
-from semnav.selection.keepout import KeepOutMemory, KeepOutProjector, keep_out_mask
+from semnav.selection.keepout import KeepOutTracker
 
 
 class SegmentationTask(Task):
@@ -39,10 +37,7 @@ class SegmentationTask(Task):
         self.keep_out_cells = 0
         self.keep_out_frames = 0
         self.backend = segmenter.backend_name
-        sel = cfg.selection
-        self.keep_out_classes = tuple(sel.keep_out_classes)
-        self.keep_out = KeepOutMemory(sel.keep_out_cell_m, sel.keep_out_memory_s, sel.keep_out_min_frames)
-        self.projector = KeepOutProjector(CameraModel.from_config(cfg.camera), sel.keep_out_range_m)
+        self.keep_out = KeepOutTracker(CameraModel.from_config(cfg.camera), cfg.selection)
         self.log.info("segmenter", backend=self.backend)
 
     def snapshot(self, now: float) -> Any:
@@ -61,9 +56,7 @@ class SegmentationTask(Task):
             return None
         rgb, gt, pose, seq = inputs
         res = self.segmenter.segment(rgb, gt)
-        mask = keep_out_mask(res.probs, res.class_names, self.keep_out_classes)
-        seen = self.projector.ground_points(mask) if mask is not None else np.zeros((0, 2))
-        cells = self.keep_out.update(seen, pose, now)
+        cells = self.keep_out.update(res.probs, res.class_names, pose, now)
         return CostImage(res.cost_image, pose, now, res.backend_name, seq, cells)
 
     def publish(self, outputs: Any, now: float) -> None:

@@ -37,7 +37,7 @@ from semnav.selection.arcs import arc_fan
 from semnav.selection.collision import collision_filter, footprint_max_map
 from semnav.selection.costmap import cost_image
 from semnav.selection.elevation import ElevationMap, build_elevation_map, grid_shape
-from semnav.selection.keepout import KeepOutMemory, KeepOutProjector, keep_out_hits
+from semnav.selection.keepout import KeepOutMemory, KeepOutProjector, ground_hits, keep_out_hits
 from semnav.selection.scoring import score_candidates, select
 
 SPEEDS_MPS = (0.5, 1.0, 1.5, 2.0)
@@ -257,17 +257,14 @@ def _costs_setup(ctx: BenchContext) -> tuple[Fn, Fn]:
 
 def _ground_rect_mask(
     camera: CameraModel, hw: tuple[int, int], x: tuple[float, float], y: tuple[float, float]
-):
+) -> np.ndarray:
     """(h, w) map pixels whose centre ray meets the ground inside the base-frame rectangle."""
     h, w = hw
     H, W = camera.image_shape
     uu, vv = np.meshgrid((np.arange(w) + 0.5) * W / w - 0.5, (np.arange(h) + 0.5) * H / h - 0.5)
-    rays = camera.pixel_rays(np.stack([uu.ravel(), vv.ravel()], axis=1))
-    c = camera.center_robot
-    down = rays[:, 2] < -1e-6
-    t = np.where(down, -c[2] / np.where(down, rays[:, 2], -1.0), 0.0)
-    gx, gy = c[0] + t * rays[:, 0], c[1] + t * rays[:, 1]
-    return (down & (gx > x[0]) & (gx < x[1]) & (gy > y[0]) & (gy < y[1])).reshape(h, w)
+    g, down = ground_hits(camera, np.stack([uu.ravel(), vv.ravel()], axis=1))
+    inside = (g[:, 0] > x[0]) & (g[:, 0] < x[1]) & (g[:, 1] > y[0]) & (g[:, 1] < y[1])
+    return (down & inside).reshape(h, w)
 
 
 def keep_out_loop(

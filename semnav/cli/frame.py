@@ -578,7 +578,7 @@ def _frame(args: argparse.Namespace) -> int:
     from semnav.geometry import Pose2D
     from semnav.selection.costmap import flat_cost_image
     from semnav.selection.elevation import to_base_frame
-    from semnav.selection.keepout import KeepOutMemory, KeepOutProjector, keep_out_mask
+    from semnav.selection.keepout import KeepOutTracker
     from semnav.selection.pipeline import default_candidates, select_on_frame
 
     cfg = config_from_args(args)
@@ -659,11 +659,9 @@ def _frame(args: argparse.Namespace) -> int:
         seg_result = segmenter.segment(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), gt_classes)
         cost_img = seg_result.cost_image
         sc = cfg.selection
-        mask = keep_out_mask(seg_result.probs, seg_result.class_names, sc.keep_out_classes)
-        if mask is not None:
-            seen = KeepOutProjector(camera, sc.keep_out_range_m).ground_points(mask)
-            one_frame = KeepOutMemory(sc.keep_out_cell_m, sc.keep_out_memory_s, min_frames=1)
-            keep_out = one_frame.update(seen, Pose2D(0, 0, 0), 0.0)  # one frame: nothing to confirm
+        if sc.keep_out_classes:  # one frame: nothing to confirm a cell against
+            tracker = KeepOutTracker(camera, sc, min_frames=1)
+            keep_out = tracker.update(seg_result.probs, seg_result.class_names, Pose2D(0, 0, 0), 0.0)
             print(f"keep-out: {len(keep_out)} ground cells of {', '.join(sc.keep_out_classes)}")
         note = f"cost map: {seg_result.backend_name}"
         timing = ", ".join(f"{k} {v:.0f}" for k, v in seg_result.timings_ms.items())

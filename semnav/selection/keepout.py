@@ -54,6 +54,16 @@ def keep_out_mask(
     return cv2.morphologyEx(raw, cv2.MORPH_OPEN, _OPEN).astype(bool)
 
 
+def ground_hits(camera: CameraModel, uv: ArrayLike) -> tuple[FloatArray, BoolArray]:
+    """Where the rays through pixels ``uv`` (N, 2) meet the ground plane z = 0 of the robot frame:
+    (N, 2) x, y [m] and (N,) True for rays that point down (the others' x, y are the camera's)."""
+    rays = camera.pixel_rays(np.asarray(uv, dtype=np.float64))  # (N, 3)
+    c = camera.center_robot
+    down = rays[:, 2] < -1e-6
+    t = np.where(down, -c[2] / np.where(down, rays[:, 2], -1.0), 0.0)
+    return c[:2] + t[:, None] * rays[:, :2], down
+
+
 class KeepOutProjector:
     """Mask pixels -> base-frame ground points: the rays through every camera pixel a mask pixel
     covers (a coarse map pixel far away spans many cells), met with z = 0 (the robot's ground plane,
@@ -73,11 +83,7 @@ class KeepOutProjector:
             fv = (np.arange(h)[:, None] + (np.arange(sv) + 0.5)[None] / sv).ravel()  # (h sv,)
             fu = (np.arange(w)[:, None] + (np.arange(su) + 0.5)[None] / su).ravel()  # (w su,)
             uu, vv = np.meshgrid(fu * (W / w) - 0.5, fv * (H / h) - 0.5)  # (h sv, w su)
-            rays = self.camera.pixel_rays(np.stack([uu.ravel(), vv.ravel()], axis=1))  # (h sv w su, 3)
-            c = self.camera.center_robot
-            down = rays[:, 2] < -1e-6
-            t = np.where(down, -c[2] / np.where(down, rays[:, 2], -1.0), 0.0)
-            xy = c[:2] + t[:, None] * rays[:, :2]
+            xy, down = ground_hits(self.camera, np.stack([uu.ravel(), vv.ravel()], axis=1))
             ok = down & (np.hypot(xy[:, 0], xy[:, 1]) <= self.range_m)
             xy = xy.reshape(h, sv, w, su, 2).transpose(0, 2, 1, 3, 4).reshape(h, w, sv * su, 2)
             ok = ok.reshape(h, sv, w, su).transpose(0, 2, 1, 3).reshape(h, w, sv * su)
@@ -149,6 +155,26 @@ class KeepOutMemory:
         return KeepOutCells(self._keys[ok], self._seen[ok], self.cell_m)
 
 
+class KeepOutTracker:
+    """Everything the keep-out term needs from the segmenter: each frame's mask of the configured
+    classes, put on the ground and into the memory. One per segmentation task (`semnav frame` uses
+    one for its single frame, with ``min_frames=1``)."""
+
+    def __init__(self, camera: CameraModel, cfg: SelectionConfig, min_frames: int | None = None):
+        self.classes = tuple(cfg.keep_out_classes)
+        self.projector = KeepOutProjector(camera, cfg.keep_out_range_m)
+        frames = cfg.keep_out_min_frames if min_frames is None else min_frames
+        self.memory = KeepOutMemory(cfg.keep_out_cell_m, cfg.keep_out_memory_s, frames)
+
+    def update(
+        self, probs: NDArray[np.floating], class_names: Sequence[str], pose: Pose2D, now_s: float
+    ) -> KeepOutCells:
+        """One segmented frame (the class maps S_i and their names), seen from odometry ``pose``."""
+        mask = keep_out_mask(probs, class_names, self.classes)
+        seen = self.projector.ground_points(mask) if mask is not None else np.zeros((0, 2))
+        return self.memory.update(seen, pose, now_s)
+
+
 def keep_out_hits(
     polylines_xy: ArrayLike, cells: KeepOutCells, frame: Pose2D, cfg: SelectionConfig
 ) -> BoolArray:
@@ -178,3 +204,13 @@ def keep_out_hits(
     ij = np.floor(frame.to_odom(pts.reshape(-1, 2)) / cells.cell_m).astype(np.int64)  # (K T n 3, 2)
     hit = np.isin(_cell_keys(ij), cells.keys)
     return hit.reshape(K, T, 3 * n).any(axis=2)
+
+
+def keep_out_terms(
+    polylines_xy: ArrayLike, cells: KeepOutCells | None, frame: Pose2D, cfg: SelectionConfig
+) -> FloatArray | None:
+    """The keep-out addition to each segment's c_j, (K, T): ``keep_out_cost`` where
+    `keep_out_hits`; None when there is nothing to add (no cells, or a zero cost)."""
+    if cells is None or len(cells) == 0 or cfg.keep_out_cost <= 0:
+        return None
+    return cfg.keep_out_cost * keep_out_hits(polylines_xy, cells, frame, cfg)

@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from semnav.camera import CameraModel
 from semnav.geometry import Pose2D
 from semnav.selection.elevation import ElevationMap
-from semnav.selection.keepout import KeepOutCells, keep_out_hits
+from semnav.selection.keepout import KeepOutCells, keep_out_terms
 
 if TYPE_CHECKING:
     from semnav.config.schema import ScorerConfig, SelectionConfig
@@ -291,10 +291,10 @@ def score_candidates(
         raise ValueError(f"goal_xy: expected a finite shape (2,), got {g.shape} {g.tolist()}")
     pixels = project_waypoints(place_on_ground(xy, emap), camera)
     terms = semantic_terms(sample_cost_image(cost_img, pixels, camera.image_shape), cfg)
-    if keep_out is not None and cfg.keep_out_cost > 0 and len(keep_out):
-        paths = np.concatenate([np.zeros((xy.shape[0], 1, 2)), xy], axis=1)  # (K, T+1, 2)
-        at = frame if frame is not None else Pose2D(0.0, 0.0, 0.0)
-        terms = terms + cfg.keep_out_cost * keep_out_hits(paths, keep_out, at, cfg)
+    paths = np.concatenate([np.zeros((xy.shape[0], 1, 2)), xy], axis=1)  # (K, T+1, 2)
+    extra = keep_out_terms(paths, keep_out, frame or Pose2D(0.0, 0.0, 0.0), cfg)
+    if extra is not None:
+        terms = terms + extra
     inp = ScoringInputs(xy, g, terms, cfg)
     total, by_name = combine(inp, cfg.scorers)
     return Scores(total, by_name, terms, pixels)

@@ -20,7 +20,7 @@ from semnav.camera import CameraModel
 from semnav.geometry import Pose2D
 from semnav.selection.collision import FootprintMap, collision_filter
 from semnav.selection.elevation import ElevationMap
-from semnav.selection.keepout import KeepOutCells, keep_out_hits
+from semnav.selection.keepout import KeepOutCells, keep_out_terms
 from semnav.selection.scoring import (
     Scores,
     ScoringInputs,
@@ -135,10 +135,11 @@ def reevaluate(
         ahead = wp[None, n:]  # (1, T - n, 2)
         pixels = project_waypoints(place_on_ground(ahead, emap), camera)
         terms[n:] = semantic_terms(sample_cost_image(cost_img, pixels, camera.image_shape), cfg)[0]
-        if keep_out is not None and cfg.keep_out_cost > 0 and len(keep_out):
-            start = wp[n - 1] if n > 0 else pose.to_base(plan.origin_odom)
-            path = np.concatenate([start[None, None], ahead], axis=1)  # (1, T - n + 1, 2)
-            terms[n:] += cfg.keep_out_cost * keep_out_hits(path, keep_out, pose, cfg)[0]
+        start = wp[n - 1] if n > 0 else pose.to_base(plan.origin_odom)
+        path = np.concatenate([start[None, None], ahead], axis=1)  # (1, T - n + 1, 2)
+        extra = keep_out_terms(path, keep_out, pose, cfg)
+        if extra is not None:
+            terms[n:] += extra[0]
     feasible = True
     if fmap is not None and collision_cfg is not None and n < len(wp):
         feasible = bool(collision_filter(wp[None, n:], fmap, collision_cfg).feasible[0])
