@@ -30,7 +30,7 @@ from scipy import ndimage
 from semnav.camera import CameraModel
 from semnav.config.schema import SimConfig
 from semnav.sim.classes import ClassTable, SimClass
-from semnav.sim.lidar import canopy_pairs, range_samples
+from semnav.sim.lidar import canopy_entries, canopy_pairs, range_samples, slope_box
 from semnav.sim.march import ColumnMarch
 from semnav.sim.world import World
 
@@ -174,10 +174,12 @@ class CameraRenderer:
         sky = self.horizon * (1 - k) + tb.rgb[SimClass.SKY] * 0.85 * k  # (N, 3)
         self.sky_u8 = (np.clip(sky, 0, 1) * 255).astype(np.uint8)
         self.sky32 = _pack_rgb(self.sky_u8)  # (N,) packed, sorted order
-        # Canopy search keys: one fixed span per slice, wider than every pixel slope.
-        self._canopy_bound = float(np.abs(self.slope).max()) + 1.0
-        self._canopy_span = 2.0 * self._canopy_bound + 1.0
-        self._canopy_keys = self.slope + self.pix_slice * self._canopy_span
+        # Every slice's pixels, sorted by slope (as they are kept), for canopy_entries.
+        self._canopy_rays = (
+            np.searchsorted(self.pix_slice, np.arange(n_sl + 1)).astype(np.int64),
+            self.slope,
+            np.arange(self.slope.size, dtype=np.int64),
+        )
         self.shape = (h, w)
 
     # ----------------------------------------------------------------------------------------------
@@ -246,39 +248,12 @@ class CameraRenderer:
         if pairs is None:
             return out
         col, along, perp2, rad, zc, hh = pairs
-        col = col.astype(np.intp)
         valid = col < n_sl
-        near = np.maximum(along - rad, 0.1)
-        far = np.maximum(along + rad, 0.2)
-        zb, zt = zc - hh - z0, zc + hh - z0
-        lo = np.where(zb > 0, zb / far, zb / near)
-        hi = np.where(zt > 0, zt / near, zt / far)
+        lo, hi = slope_box(along, rad, zc, hh, z0, 0.1)
         col, along, perp2, rad, zc, hh, lo, hi = (a[valid] for a in (col, along, perp2, rad, zc, hh, lo, hi))
         if col.size == 0:
             return out
-        # Clipping the slope box to the pixels' own slope range selects the same pixels.
-        bound, span = self._canopy_bound, self._canopy_span
-        lo = np.clip(lo, -bound, bound)
-        hi = np.clip(hi, -bound, bound)
-        keys = self._canopy_keys
-        a = np.searchsorted(keys, lo + col * span, side="left")
-        b = np.searchsorted(keys, hi + col * span, side="right")
-        counts = np.maximum(b - a, 0)
-        if counts.sum() == 0:
-            return out
-        pair = np.repeat(np.arange(col.size), counts)
-        pix = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts) + a[pair]
-        m = self.slope[pix]
-        ia = 1.0 / rad[pair] ** 2
-        ih = 1.0 / hh[pair] ** 2
-        dz = z0 - zc[pair]
-        A = ia + m * m * ih
-        B = -2.0 * along[pair] * ia + 2.0 * m * dz * ih
-        C = (along[pair] ** 2 + perp2[pair]) * ia + dz * dz * ih - 1.0
-        disc = B * B - 4 * A * C
-        r1 = (-B - np.sqrt(np.maximum(disc, 0.0))) / (2 * A)
-        ok = (disc >= 0) & (r1 > 0.1) & (r1 < r_solid[pix])
-        np.minimum.at(out, pix[ok], r1[ok])
+        canopy_entries(col, along, perp2, rad, zc, hh, lo, hi, z0, *self._canopy_rays, 0.1, r_solid, out)
         return out
 
     def _shade(self, cast: _Cast) -> NDArray[np.uint32]:

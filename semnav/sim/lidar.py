@@ -17,6 +17,8 @@ interpolation of the crossing.
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +31,21 @@ from semnav.sim.march import ColumnMarch
 from semnav.sim.world import World
 
 F32 = NDArray[np.float32]
+
+#: Standard deviation of the intensity noise (intensity is in [0, 1]).
+INTENSITY_NOISE = 0.02
+#: Size of the bank of N(0, 1) draws the LiDAR noise is read from (`noise_bank`).
+NOISE_BANK = 1 << 20
+
+
+@functools.cache
+def noise_bank() -> F32:
+    """(NOISE_BANK,) fixed N(0, 1) draws, made once per process; each scan reads its range and
+    intensity noise as two windows at offsets drawn from the scan's generator, so a scan is a
+    function of its generator alone. The values within a scan are independent draws (a window is
+    shorter than the bank); two scans may share shifted stretches of the same draws, which nothing
+    downstream can tell apart, at ~1 ms less per scan than drawing ~50,000 normals twice."""
+    return np.random.default_rng(0x5E4A).standard_normal(NOISE_BANK, dtype=np.float32)
 
 
 @dataclass(frozen=True)
@@ -86,6 +103,13 @@ class LidarSim:
         self._march = ColumnMarch(
             np.broadcast_to(np.arange(lidar.columns)[:, None], self.slope.shape), self.slope, lidar.columns
         )
+        # The rays sorted by (column, slope), as canopy_entries takes them.
+        order = np.lexsort((self.slope.ravel(), np.repeat(np.arange(lidar.columns), lidar.beams)))
+        self._canopy_rays = (
+            np.arange(lidar.columns + 1, dtype=np.int64) * lidar.beams,
+            np.ascontiguousarray(self.slope.ravel()[order]),
+            order.astype(np.int64),
+        )
         self._sec = np.sqrt(1.0 + self.slope**2)  # (C, B) 3-D range / horizontal range
         self._cos_az = np.cos(self.col_az)
         self._sin_az = np.sin(self.col_az)
@@ -133,35 +157,23 @@ class LidarSim:
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.uint8], NDArray[np.bool_]]:
         """Nearest canopy hit of each ray, where it comes before the solid hit.
 
-        Canopies are the trees' spheroids, intersected exactly: for every (tree, column) pair whose
-        vertical plane cuts the canopy, all beams solve one quadratic in the horizontal range r:
-        ((r - a_long)^2 + d_perp^2) / R^2 + (z0 + m r - z_c)^2 / h^2 = 1.
+        Canopies are the trees' spheroids, intersected exactly (`canopy_entries`) for every
+        (tree, column) pair whose vertical plane cuts the canopy.
         """
         pairs = canopy_pairs(world.trees, ox, oy, yaw, self.col_az, self.max_range_m)
         if pairs is None:
             return r_hit, hit, cls, vertical
         col, along, perp2, rad, zc, hh = pairs  # (P,) each, sorted by column
-        # Only the beams inside each canopy's slope box can enter it: a point of the canopy in the
-        # column plane lies at a horizontal range in [near, far] and a height in [bottom, top].
         r0 = float(self.r[0])
-        near = np.maximum(along - rad, r0)
-        far = np.maximum(along + rad, near)
-        zb, zt = zc - hh - z0, zc + hh - z0
-        lo = np.where(zb > 0, zb / far, zb / near) - 1e-9
-        hi = np.where(zt > 0, zt / near, zt / far) + 1e-9
-        m = self.slope[col]  # (P, B)
-        pi, bi = np.nonzero((m >= lo[:, None]) & (m <= hi[:, None]))  # (K,) candidate (pair, beam)
-        if pi.size == 0:
-            return r_hit, hit, cls, vertical
-        r1 = spheroid_entry(along[pi], perp2[pi], rad[pi], zc[pi], hh[pi], z0, m[pi, bi][:, None])[:, 0]
-        n_b = self.slope.shape[1]
+        lo, hi = slope_box(along, rad, zc, hh, z0, r0)
         r_min = np.full(r_hit.size, np.inf)
-        np.minimum.at(r_min, col[pi] * n_b + bi, r1)  # nearest canopy entry of each ray
-        take = (r_min < np.where(hit, r_hit, np.inf).ravel()) & (r_min >= r0)
+        limit = np.where(hit, r_hit, np.inf).ravel()
+        q = self._canopy_rays
+        canopy_entries(col, along, perp2, rad, zc, hh, lo, hi, z0, *q, r0, limit, r_min)
+        take = np.isfinite(r_min)
         if not take.any():
             return r_hit, hit, cls, vertical
-        t = np.flatnonzero(take)
-        r_hit, hit, cls, vertical = r_hit.copy(), hit.copy(), cls.copy(), vertical.copy()
+        t = np.flatnonzero(take)  # the march's arrays are this scan's own: changed in place
         r_hit.ravel()[t] = r_min[t]
         hit.ravel()[t] = True
         cls.ravel()[t] = SimClass.CANOPY
@@ -185,12 +197,12 @@ class LidarSim:
         if rng is not None and cfg.dropout > 0:
             flat = flat[rng.random(flat.size) >= cfg.dropout]
         n = flat.size
-        range_noise = (
-            rng.normal(0.0, cfg.range_noise_m, n)
-            if rng is not None and cfg.range_noise_m > 0
-            else np.zeros(0)
-        )
-        inten_noise = rng.normal(0.0, 0.02, n) if rng is not None else np.zeros(0)
+        # Range and intensity noise: two windows of the pre-drawn N(0, 1) bank at random offsets.
+        noisy = rng is not None
+        bank = noise_bank() if noisy else np.zeros(1, np.float32)
+        offs = rng.integers(0, bank.size, 2) if noisy else np.zeros(2, np.int64)
+        sigma_r = cfg.range_noise_m if noisy else 0.0
+        sigma_i = INTENSITY_NOISE if noisy else 0.0
         pts = np.empty((n, 4), dtype=np.float32)
         classes = np.empty(n, dtype=np.uint8)
         ring = np.empty(n, dtype=np.uint16)
@@ -211,8 +223,11 @@ class LidarSim:
             cls.ravel(),
             self._reflectivity,
             self.max_range_m,
-            range_noise,
-            inten_noise,
+            bank,
+            int(offs[0]),
+            int(offs[1]),
+            float(sigma_r),
+            float(sigma_i),
             pts,
             classes,
             ring,
@@ -238,8 +253,11 @@ def _points_kernel(
     cls,
     reflectivity,
     max_range_m,
-    range_noise,
-    inten_noise,
+    bank,  # (M,) float32 N(0, 1) draws
+    off_r,  # window offsets of the range and the intensity noise in the bank
+    off_i,
+    sigma_r,  # range noise [m] and intensity noise (0 = none)
+    sigma_i,
     pts,
     classes,
     ring,
@@ -250,12 +268,11 @@ def _points_kernel(
 
     Intensity: reflectivity x incidence x a gentle range fall-off, plus noise, clipped to [0, 1].
     """
+    n_bank = bank.shape[0]
     for k in range(flat.shape[0]):
         f = flat[k]
         col = f // n_b
-        rng3 = r3[f]
-        if range_noise.shape[0] > 0:
-            rng3 = rng3 + range_noise[k]
+        rng3 = r3[f] + sigma_r * bank[(off_r + k) % n_bank]
         rh = rng3 / sec[f]
         m = slope[f]
         pts[k, 0] = ox + rh * cos_az[col]
@@ -264,8 +281,7 @@ def _points_kernel(
         c = cls[f]
         cos_inc = (1.0 if vertical[f] else abs(m)) / sec[f]
         inten = reflectivity[c] * (0.35 + 0.65 * cos_inc) * (1.0 - 0.4 * rh / max_range_m)
-        if inten_noise.shape[0] > 0:
-            inten = inten + inten_noise[k]
+        inten = inten + sigma_i * bank[(off_i + k) % n_bank]
         pts[k, 3] = min(max(inten, 0.0), 1.0)
         classes[k] = c
         ring[k] = f - col * n_b
@@ -331,23 +347,70 @@ def canopy_pairs(
     return col[sel], along[sel], perp2[sel], rad[t], zc[t], hh[t]
 
 
-def spheroid_entry(
+def slope_box(
     along: NDArray[np.float64],
-    perp2: NDArray[np.float64],
     rad: NDArray[np.float64],
     zc: NDArray[np.float64],
     hh: NDArray[np.float64],
     z0: float,
-    m: NDArray[np.float64],
-) -> NDArray[np.float64]:
-    """(P, B) horizontal range where rays of slope m (P, B) enter each pair's spheroid; inf = miss."""
-    ia = 1.0 / rad[:, None] ** 2
-    ih = 1.0 / hh[:, None] ** 2
-    dz = z0 - zc[:, None]
-    A = ia + m * m * ih
-    B = -2.0 * along[:, None] * ia + 2.0 * m * dz * ih
-    C = (along[:, None] ** 2 + perp2[:, None]) * ia + dz * dz * ih - 1.0
-    disc = B * B - 4.0 * A * C
-    sq = np.sqrt(np.maximum(disc, 0.0))
-    r1 = (-B - sq) / (2.0 * A)
-    return np.where((disc >= 0) & (r1 > 0), r1, np.inf)
+    r_near: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(P,) lowest and highest ray slope that can enter each pair's canopy: a point of the canopy
+    in the column plane lies at a horizontal range in [near, far] and a height in [bottom, top]."""
+    near = np.maximum(along - rad, r_near)
+    far = np.maximum(along + rad, near)
+    zb, zt = zc - hh - z0, zc + hh - z0
+    lo = np.where(zb > 0, zb / far, zb / near) - 1e-9
+    hi = np.where(zt > 0, zt / near, zt / far) + 1e-9
+    return lo, hi
+
+
+@njit
+def canopy_entries(
+    col,  # (P,) column of each (canopy, column) pair (canopy_pairs)
+    along,  # (P,) canopy centre along the column's direction [m]
+    perp2,  # (P,) squared distance of the centre from the column's plane [m^2]
+    rad,  # (P,) canopy radius R [m]
+    zc,  # (P,) canopy centre height [m]
+    hh,  # (P,) canopy half depth h [m]
+    lo,  # (P,) slope box of the pair: only rays of slope in [lo, hi] can enter it
+    hi,
+    z0,  # sensor height [m]
+    starts,  # (C + 1,) column c owns sorted rays starts[c] : starts[c + 1]
+    slope,  # (Q,) ray slopes, ascending within each column
+    ray_of,  # (Q,) output index of each sorted ray
+    r_near,  # entries nearer than this are ignored [m]
+    limit,  # (N,) an entry counts only in front of this range (the solid hit; inf = none) [m]
+    out,  # (N,) nearest entry range so far, updated in place; inf = none [m]
+):  # pragma: no cover - compiled
+    """Nearest canopy entry of every ray, for the LiDAR and the camera: for every pair, the rays of
+    its column inside its slope box (found by bisection) solve one quadratic in the horizontal
+    range r, ((r - along)^2 + perp^2) / R^2 + (z0 + m r - z_c)^2 / h^2 = 1, and keep its nearer root.
+    """
+    for p in range(col.shape[0]):
+        c = col[p]
+        a, b = starts[c], starts[c + 1]
+        while a < b:  # first sorted ray of the column with slope >= lo
+            mid = (a + b) // 2
+            if slope[mid] < lo[p]:
+                a = mid + 1
+            else:
+                b = mid
+        ia = 1.0 / (rad[p] * rad[p])
+        ih = 1.0 / (hh[p] * hh[p])
+        dz = z0 - zc[p]
+        bq = -2.0 * along[p] * ia
+        cq = (along[p] * along[p] + perp2[p]) * ia + dz * dz * ih - 1.0
+        for q in range(a, starts[c + 1]):
+            m = slope[q]
+            if m > hi[p]:
+                break
+            qa = ia + m * m * ih
+            qb = bq + 2.0 * m * dz * ih
+            disc = qb * qb - 4.0 * qa * cq
+            if disc < 0.0:
+                continue
+            r1 = (-qb - math.sqrt(disc)) / (2.0 * qa)
+            o = ray_of[q]
+            if r1 >= r_near and r1 < limit[o] and r1 < out[o]:
+                out[o] = r1

@@ -38,9 +38,11 @@ def test_goes_round_a_hole_it_drives_into_without_the_keep_out_term() -> None:
     r = run_episode(fast_config(), world, start, goal, timeout_s=120.0)
     assert r.reached and r.collisions == 0, r.summary()
     xy = r.path[:, 1:]
-    # The hole spans x in [18, 21], y in [10.5, 13.5]: passed with the footprint (0.45 m) clear.
-    at_hole = (xy[:, 0] > 17.5) & (xy[:, 0] < 21.5)
-    assert at_hole.any() and np.all(np.abs(xy[at_hole, 1] - 12.0) > 1.5 + 0.45)
+    # The hole spans x in [18, 21], y in [10.5, 13.5]: passed, the footprint (0.45 m) clear of it.
+    assert (xy[:, 0] > 21.5).any()
+    dx = np.maximum(0.0, np.maximum(18.0 - xy[:, 0], xy[:, 0] - 21.0))
+    dy = np.maximum(0.0, np.maximum(10.5 - xy[:, 1], xy[:, 1] - 13.5))
+    assert np.hypot(dx, dy).min() > 0.45
     assert (
         r.status["tasks"]["segmentation"]["keep_out_frames"] >= 5
     )  # the hole was remembered, frame after frame

@@ -80,3 +80,22 @@ def test_dropout_and_noise_are_seeded(cfg: RootConfig) -> None:
     np.testing.assert_array_equal(a.points, b.points)
     kept = len(a) / len(clean)
     assert abs(kept - (1 - cfg.lidar.dropout)) < 0.01
+
+
+def test_noise_has_its_configured_spread_and_differs_between_scans(cfg: RootConfig) -> None:
+    world = flat_world(80.0)
+    lidar = LidarSim(cfg.lidar, cfg.sim)
+    clean = lidar.scan(world, (40.0, 40.0, 0.0), rng=None)
+    key = clean.column.astype(np.int64) * cfg.lidar.beams + clean.ring
+    errs = []
+    for seed in (1, 2):
+        s = lidar.scan(world, (40.0, 40.0, 0.0), rng=np.random.default_rng(seed))
+        k = s.column.astype(np.int64) * cfg.lidar.beams + s.ring
+        both, i_s, i_c = np.intersect1d(k, key, return_indices=True)
+        err = np.full(cfg.lidar.columns * cfg.lidar.beams, np.nan)
+        err[both] = s.range_m[i_s] - clean.range_m[i_c]
+        errs.append(err)
+        assert abs(np.nanstd(err) / cfg.lidar.range_noise_m - 1) < 0.05
+        assert abs(np.nanmean(err)) < 0.1 * cfg.lidar.range_noise_m
+    ok = np.isfinite(errs[0]) & np.isfinite(errs[1])
+    assert abs(np.corrcoef(errs[0][ok], errs[1][ok])[0, 1]) < 0.05  # not the same noise twice
