@@ -86,7 +86,8 @@ class ObservationTask(Task):
         if cloud.frame_id not in BASE_FRAMES:
             pts = transform_points3(pts, self.T_base_lidar)
         finite = finite_rows(pts)
-        pts = pts[finite]
+        if not finite.all():  # a copy of the whole cloud only when something is to be dropped
+            pts = pts[finite]
         if len(pts) == 0:
             self.empty_clouds += 1
         # Cropped as the training clouds were (semnav.data.datagen), so NaVAE sees what it learnt.
@@ -136,7 +137,8 @@ class ObservationTask(Task):
         if raw is not None:
             # The full newest scan (not the voxelised network input), moved to the current pose.
             pts, cpose, _ = raw
-            pts = transform_points3(pts, planar_to_matrix4(cpose.relative_to(pose)))
+            if cpose != pose:  # the robot moved since the scan
+                pts = transform_points3(pts, planar_to_matrix4(cpose.relative_to(pose)))
             ecfg = self.cfg.elevation
             emap = build_elevation_map(pts, ecfg, self.cfg.robot.height_m)
             scan_h = emap.height_m  # this scan's own returns (carry_forward makes a new map)
