@@ -8,8 +8,8 @@ heights earlier scans saw there for `elevation.fill_s` (semnav.selection.elevati
 and the local planner's obstacle cells it cannot see stay for `elevation.memory_s`
 (semnav.control.obstacles.remember_obstacles). The state history samples odometry every
 `model.history_dt_s`. The goal comes from a pose in the odometry frame or a GPS goal (local ENU
-around the current fix, odometry assumed ENU-aligned, as robot_localization's navsat_transform
-produces).
+around the current fix, turned into the odometry frame by the frame's heading against ENU that
+semnav.gps_heading estimates from the fixes as the robot drives: wheel odometry's heading drifts).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from runtime.task import Task
 from semnav.config.schema import RootConfig
 from semnav.control.obstacles import obstacle_map_from_heights, remember_obstacles
 from semnav.data.voxel import voxelise
+from semnav.gps_heading import GpsHeading
 from semnav.geometry import (
     Pose2D,
     enu_from_latlon,
@@ -59,6 +60,9 @@ class ObservationTask(Task):
         self.raw: tuple[np.ndarray, Pose2D, float] | None = None  # newest full cloud (base frame)
         self.history: deque[tuple[float, Pose2D, float]] = deque(maxlen=cfg.model.history_states)
         self._lidar_seq = 0
+        self._gps_seq = 0
+        g = cfg.goal
+        self.heading = GpsHeading(g.gps_heading_window_m, g.gps_heading_min_travel_m) if g.gps_heading else None
         self._next_history_t = -math.inf
         self.goal_reached = False
         self.empty_clouds = 0
@@ -75,6 +79,12 @@ class ObservationTask(Task):
             self._lidar_seq = lidar.seq
             at = self.poses.at(lidar.value.stamp_s) if self.poses is not None else None
             new_cloud = (lidar.value, at or pose)  # transformed and voxelised off the loop
+        gps = self.board["gps"].latest()
+        if gps is not None and gps.seq != self._gps_seq and self.heading is not None:
+            self._gps_seq = gps.seq
+            fix: GpsFix = gps.value
+            at = (self.poses.at(fix.stamp_s) if self.poses is not None else None) or pose
+            self.heading.add(fix.lat_deg, fix.lon_deg, (at.x_m, at.y_m))
         if now >= self._next_history_t:
             self.history.append((now, pose, odom.value.v_mps))
             self._next_history_t = now + self.cfg.model.history_dt_s - 1e-6
@@ -107,6 +117,8 @@ class ObservationTask(Task):
             and (goal is None or self.board["gps_goal"].latest().stamp > self.board["goal"].latest().stamp)
         ):  # type: ignore[union-attr]
             e, n = enu_from_latlon(gps_goal.lat_deg, gps_goal.lon_deg, fix.lat_deg, fix.lon_deg)
+            if self.heading is not None:  # the odometry frame's drift against east/north
+                e, n = self.heading.to_odom(e, n)
             return pose.x_m + e, pose.y_m + n
         if goal is None:
             return None
@@ -190,4 +202,9 @@ class ObservationTask(Task):
             "clouds": len(self.clouds),
             "empty_clouds": self.empty_clouds,
             "goal_reached": self.goal_reached,
+            **(
+                {"gps_heading_deg": round(math.degrees(self.heading.yaw_rad), 2)}
+                if self.heading is not None
+                else {}
+            ),
         }

@@ -437,6 +437,12 @@ class RecoveryConfig(Section):
 
 class GoalConfig(Section):
     tolerance_m: float = Field(1.5, gt=0)
+    # A GPS goal's east/north offset is turned by the odometry frame's heading against ENU, as
+    # estimated from the fixes over the last window of travel (semnav.gps_heading); false: the
+    # odometry frame is taken as ENU-aligned (an odometry with an absolute heading).
+    gps_heading: bool = True
+    gps_heading_window_m: float = Field(30.0, gt=0)
+    gps_heading_min_travel_m: float = Field(5.0, gt=0)
 
 
 # --------------------------------------------------------------------------------------------------

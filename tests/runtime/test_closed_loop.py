@@ -6,6 +6,8 @@ safety gate) drive the simulated robot; the assertions are on the robot's true p
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from runtime.closedloop import ClosedLoop, run_episode
@@ -94,3 +96,25 @@ def test_gps_goal_keeps_the_true_position_on_target_despite_odometry_drift() -> 
     assert with_gps.reached, with_gps.summary()
     assert with_gps.distance_to_goal_m < fast_config().goal.tolerance_m + 0.6  # the true position
     assert with_gps.status["counts"]["inputs"]["received"].get("gps", 0) > 100
+
+
+def test_the_gps_goal_is_turned_by_the_odometry_frames_measured_drift() -> None:
+    """The heading the observation task estimates from the fixes follows the odometry's drift.
+
+    It is the mean drift over the last `goal.gps_heading_window_m` of travel, so it lags the
+    drift by about half the window's duration (here ~20 s of a ~0.01 rad/s bias).
+    """
+    world, start, goal = obstacle_world()
+    cfg = fast_config("sim.odometry.yaw_drift_radps=0.005", "sim.odometry.gps=true")
+    loop = ClosedLoop(cfg, world, start, goal, timeout_s=120.0, seed=3)
+    loop.run(60.0)
+    est = loop.rt.observation.heading
+    assert est is not None and est.travel_m > 30.0
+    drift = loop.ep.sim.odometry().yaw_rad - loop.ep.sim.state.yaw_rad  # odometry minus true yaw
+    bias = loop.ep.sim._odom.bias_radps
+    assert abs(drift) > 0.3  # the bias drawn for this seed turned the frame a lot
+    err = abs(math.remainder(est.yaw_rad - drift, math.tau))
+    assert err < 25.0 * abs(bias) + 0.03 and err < 0.5 * abs(drift)
+    assert loop.rt.observation.status()["gps_heading_deg"] == round(math.degrees(est.yaw_rad), 2)
+    loop.run_to_end()
+    assert loop.result().reached
