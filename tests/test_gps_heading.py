@@ -73,7 +73,7 @@ def test_nothing_is_estimated_before_the_minimum_travel_nor_while_standing() -> 
     assert est.yaw_rad == pytest.approx(0.5, abs=1e-6)
     before = est.yaw_rad
     # Standing still under GPS noise: the fixes scatter, the odometry does not move; no update.
-    drive(est, np.zeros((200, 2)) + [20.0, 0.0], np.full(200, 0.5), noise_m=0.3, seed=5, odom0=odom)
+    drive(est, np.tile([20.0, 0.0], (200, 1)), np.full(200, 0.5), noise_m=0.3, seed=5, odom0=odom)
     assert est.yaw_rad == before
 
 

@@ -26,7 +26,6 @@ from runtime.task import Task
 from semnav.config.schema import RootConfig
 from semnav.control.obstacles import obstacle_map_from_heights, remember_obstacles
 from semnav.data.voxel import voxelise
-from semnav.gps_heading import GpsHeading
 from semnav.geometry import (
     Pose2D,
     enu_from_latlon,
@@ -35,6 +34,7 @@ from semnav.geometry import (
     planar_to_matrix4,
     transform_points3,
 )
+from semnav.gps_heading import GpsHeading
 from semnav.messages import GpsFix, GpsGoal, Odometry, PointCloud
 from semnav.selection.elevation import build_elevation_map, carry_forward
 
@@ -62,7 +62,9 @@ class ObservationTask(Task):
         self._lidar_seq = 0
         self._gps_seq = 0
         g = cfg.goal
-        self.heading = GpsHeading(g.gps_heading_window_m, g.gps_heading_min_travel_m) if g.gps_heading else None
+        self.heading = (
+            GpsHeading(g.gps_heading_window_m, g.gps_heading_min_travel_m) if g.gps_heading else None
+        )
         self._next_history_t = -math.inf
         self.goal_reached = False
         self.empty_clouds = 0
