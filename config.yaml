@@ -89,6 +89,8 @@ selection:
   alpha1: 4.0
   alpha2: 0.2
   goal_horizon_m: null        # J_goal to a point this far toward a farther goal; null: to the goal (paper)
+  detour_budget_m: 15.0       # (ours) this much farther than the closest yet: J_goal pulls harder; null: paper
+  detour_horizon_m: 20.0      # ... toward a point this far toward the goal, until closer than ever
   occlusion_cost: 2.0
   occlusion_threshold: 2.0
   out_of_image_cost: 2.0

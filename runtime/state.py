@@ -94,6 +94,7 @@ class Observation:
     goal_odom: tuple[float, float] | None
     goal_polar: tuple[float, float] | None  # (rho [m], theta [rad]) in the robot frame
     n_clouds: int  # how many real clouds are behind `clouds` (< N_l right after start)
+    detour: bool = False  # strayed past the detour budget: J_goal pulls harder (selection.detour)
 
 
 @dataclass(frozen=True)

@@ -21,10 +21,11 @@ from runtime.slots import SlotBoard
 from runtime.state import CandidateSet, CostImage, ElevationState, Observation, RecoveryRequest
 from runtime.task import Task
 from semnav.camera import CameraModel
-from semnav.config.schema import RootConfig
+from semnav.config.schema import RootConfig, SelectionConfig
 from semnav.geometry import Pose2D
 from semnav.selection.collision import FootprintMap, collision_filter, footprint_max_map
 from semnav.selection.costmap import flat_cost_image
+from semnav.selection.detour import selection_now
 from semnav.selection.keepout import KeepOutCells
 from semnav.selection.scoring import score_candidates, select
 from semnav.selection.switching import ExecutingPlan, Reevaluation, decide, reevaluate
@@ -51,11 +52,15 @@ def recost_plan(
     fmap: FootprintMap | None,
     cfg: RootConfig,
     keep_out: KeepOutCells | None = None,
+    sel: SelectionConfig | None = None,
 ) -> Reevaluation | None:
-    """Sec. III-B.4: traversed waypoints keep their frozen terms; the rest are re-projected."""
+    """Sec. III-B.4: traversed waypoints keep their frozen terms; the rest are re-projected.
+
+    `sel`: the selection settings to score with (default `cfg.selection`; see selection_now)."""
     if plan is None:
         return None
-    re = reevaluate(plan, cimg_pose, camera, cost, goal_odom, cfg.selection, keep_out=keep_out)
+    sel = cfg.selection if sel is None else sel
+    re = reevaluate(plan, cimg_pose, camera, cost, goal_odom, sel, keep_out=keep_out)
     if elev is not None and fmap is not None and not plan_still_feasible(re.plan, elev, fmap, cfg):
         re = replace(re, cost=math.inf, feasible=False, plan=replace(re.plan, cost=math.inf))
     return re
@@ -102,6 +107,7 @@ class GeneratorTask(Task):
             return None
         obs, elev, cimg_s, plan, seed = inputs
         cfg = self.cfg
+        sel = selection_now(cfg.selection, obs.detour)
         trajs_b, gen_ok = self.source(obs, seed)  # (K, T, 2) in obs.pose base frame
         trajs_odom = obs.pose.to_odom(trajs_b)
         fmap = footprint_max_map(elev.map, cfg.robot.footprint_m)
@@ -116,12 +122,14 @@ class GeneratorTask(Task):
         trajs_ref = ref_pose.to_base(trajs_odom)
         goal_ref = ref_pose.to_base(obs.goal_odom)
         scores = score_candidates(
-            trajs_ref, self.camera, cost, goal_ref, cfg.selection, keep_out=keep_out, frame=ref_pose
+            trajs_ref, self.camera, cost, goal_ref, sel, keep_out=keep_out, frame=ref_pose
         )
         total = np.where(feasible, scores.total, np.inf)
         best = select(scores.total, feasible)
-        current = recost_plan(plan, ref_pose, self.camera, cost, obs.goal_odom, elev, fmap, cfg, keep_out)
-        decision = decide(current, trajs_ref, scores, best, ref_pose, cfg.selection)
+        current = recost_plan(
+            plan, ref_pose, self.camera, cost, obs.goal_odom, elev, fmap, cfg, keep_out, sel
+        )
+        decision = decide(current, trajs_ref, scores, best, ref_pose, sel)
         cands = CandidateSet(
             trajs_odom,
             feasible,

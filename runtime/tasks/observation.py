@@ -36,6 +36,7 @@ from semnav.geometry import (
 )
 from semnav.gps_heading import GpsHeading
 from semnav.messages import GpsFix, GpsGoal, Odometry, PointCloud
+from semnav.selection.detour import DetourGuard
 from semnav.selection.elevation import build_elevation_map, carry_forward
 
 BASE_FRAMES = ("base", "base_link", "base_footprint")
@@ -65,6 +66,7 @@ class ObservationTask(Task):
         self.heading = (
             GpsHeading(g.gps_heading_window_m, g.gps_heading_min_travel_m) if g.gps_heading else None
         )
+        self.detour = DetourGuard(cfg.selection.detour_budget_m)
         self._next_history_t = -math.inf
         self.goal_reached = False
         self.empty_clouds = 0
@@ -146,7 +148,8 @@ class ObservationTask(Task):
             out[k] = out[n_l - len(clouds)] if clouds else 0.0
         states = self._states(pose, history)
         polar = goal_polar(pose, goal) if goal is not None else None
-        obs = Observation(pose, now, out, states, goal, polar, len(clouds))
+        detour = goal is not None and polar is not None and self.detour.update(goal, polar[0])
+        obs = Observation(pose, now, out, states, goal, polar, len(clouds), detour)
         elev = None
         if raw is not None:
             # The full newest scan (not the voxelised network input), moved to the current pose.
@@ -204,6 +207,8 @@ class ObservationTask(Task):
             "clouds": len(self.clouds),
             "empty_clouds": self.empty_clouds,
             "goal_reached": self.goal_reached,
+            "detour": self.detour.engaged,
+            "detours": self.detour.engagements,
             **(
                 {"gps_heading_deg": round(math.degrees(self.heading.yaw_rad), 2)}
                 if self.heading is not None

@@ -18,6 +18,7 @@ from runtime.tasks.generator import recost_plan
 from semnav.camera import CameraModel
 from semnav.config.schema import RootConfig
 from semnav.selection.collision import collision_filter, footprint_max_map
+from semnav.selection.detour import selection_now
 from semnav.selection.scoring import score_candidates, select
 from semnav.selection.switching import decide
 
@@ -45,17 +46,18 @@ class ReevaluationTask(Task):
         if cimg_s.seq == self._cost_seq:
             return None  # nothing new to look at
         self._cost_seq = cimg_s.seq
-        return cimg_s.value, plan, cands, self.board["elevation"].value, obs.goal_odom, plan
+        sel = selection_now(self.cfg.selection, obs.detour)
+        return cimg_s.value, plan, cands, self.board["elevation"].value, obs.goal_odom, plan, sel
 
     def compute(self, inputs: Any, now: float) -> Any:
         if inputs is None:
             return None
-        cimg, plan, cands, elev, goal_odom, plan_in = inputs
+        cimg, plan, cands, elev, goal_odom, plan_in, sel = inputs
         cimg: CostImage
         elev: ElevationState | None
         fmap = footprint_max_map(elev.map, self.cfg.robot.footprint_m) if elev is not None else None
         current = recost_plan(
-            plan, cimg.pose, self.camera, cimg.cost, goal_odom, elev, fmap, self.cfg, cimg.keep_out
+            plan, cimg.pose, self.camera, cimg.cost, goal_odom, elev, fmap, self.cfg, cimg.keep_out, sel
         )
         feasible = cands.feasible.copy()
         if fmap is not None and elev is not None and feasible.any():
@@ -74,12 +76,12 @@ class ReevaluationTask(Task):
             self.camera,
             cimg.cost,
             goal_ref,
-            self.cfg.selection,
+            sel,
             keep_out=cimg.keep_out,
             frame=cimg.pose,
         )
         best = select(scores.total, np.ones(len(ok), dtype=bool))
-        decision = decide(current, trajs_ref, scores, best, cimg.pose, self.cfg.selection)
+        decision = decide(current, trajs_ref, scores, best, cimg.pose, sel)
         return current, decision, plan_in
 
     def publish(self, outputs: Any, now: float) -> None:

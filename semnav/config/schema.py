@@ -198,6 +198,11 @@ class SelectionConfig(Section):
     # J_goal measures distance to the goal, or to a point this far toward it when the goal is
     # farther (a carrot on the straight line); null: the goal itself, as the paper [m]
     goal_horizon_m: float | None = Field(None, gt=0)
+    # Detour bound (ours, semnav/selection/detour.py): once the robot is this much farther from the
+    # goal than the closest it has been, J_goal measures to a point detour_horizon_m toward the
+    # goal until the robot is closer than ever; null: no bound, as the paper [m]
+    detour_budget_m: float | None = Field(15.0, gt=0)
+    detour_horizon_m: float = Field(20.0, gt=0)
     occlusion_cost: float = Field(2.0, ge=0)  # C_u
     occlusion_threshold: float = 2.0  # T_occ: a waypoint whose I_c > T_occ is occluded
     out_of_image_cost: float = Field(2.0, ge=0)  # waypoints behind the camera or off the image

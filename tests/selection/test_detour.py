@@ -1,0 +1,45 @@
+"""The detour bound (semnav/selection/detour.py): J_goal pulls harder past the budget."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from semnav.config import load_config
+from semnav.selection.detour import DetourGuard, selection_now
+from semnav.selection.scoring import goal_cost
+
+
+def test_engages_past_the_budget_and_releases_only_closer_than_ever() -> None:
+    g = DetourGuard(budget_m=15.0)
+    goal = (100.0, 0.0)
+    for d in (100.0, 90.0, 80.0, 85.0, 94.9):  # a 14.9 m detour: within the budget
+        assert not g.update(goal, d)
+    assert g.best_m == 80.0
+    assert g.update(goal, 95.1)  # past it
+    assert g.update(goal, 85.0) and g.update(goal, 80.5)  # on the way back: still pulling
+    assert not g.update(goal, 79.9)  # closer than ever: released
+    assert g.engagements == 1
+
+
+def test_a_new_goal_starts_afresh_and_no_budget_is_the_paper() -> None:
+    g = DetourGuard(budget_m=15.0)
+    g.update((100.0, 0.0), 20.0)
+    assert not g.update((0.0, 100.0), 90.0)  # another goal: 90 m is its first distance, no detour
+    assert g.best_m == 90.0
+    paper = DetourGuard(budget_m=None)
+    assert not any(paper.update((100.0, 0.0), d) for d in (10.0, 500.0))
+
+
+def test_during_a_detour_the_goal_term_prefers_heading_back_by_more() -> None:
+    sel = load_config().selection
+    assert sel.detour_budget_m is not None and sel.goal_horizon_m is None
+    assert selection_now(sel, False) is sel
+    on = selection_now(sel, True)
+    assert on.goal_horizon_m == sel.detour_horizon_m
+    # 100 m out: a candidate ending 8 m toward the goal against one ending 8 m away from it.
+    trajs = np.array([[[4.0, 0.0], [8.0, 0.0]], [[-4.0, 0.0], [-8.0, 0.0]]])
+    goal = np.array([100.0, 0.0])
+    # alpha_1 log(109 / 93) + alpha_2 (heading away), then alpha_1 log(29 / 13) + alpha_2 (h = 20 m)
+    for s, expect in ((sel, (0.8, 0.9)), (on, (3.3, 3.5))):
+        j = goal_cost(trajs, goal, s.alpha1, s.alpha2, np.zeros(2), s.goal_horizon_m)
+        assert expect[0] < j[1] - j[0] < expect[1], (s.goal_horizon_m, j)
