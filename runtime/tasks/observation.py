@@ -93,7 +93,7 @@ class ObservationTask(Task):
             self.history.append((now, pose, odom.value.v_mps))
             self._next_history_t = now + self.cfg.model.history_dt_s - 1e-6
         prev = self.board["elevation"].value
-        return pose, new_cloud, list(self.history), self._goal_odom(pose), prev
+        return pose, new_cloud, list(self.history), self._goal_odom(pose), self._goal_key(), prev
 
     def _add_cloud(self, cloud: PointCloud, pose: Pose2D) -> None:
         pts = cloud.points
@@ -111,15 +111,31 @@ class ObservationTask(Task):
         )
         self.clouds.append((vox, pose))
 
+    def _gps_goal_active(self) -> bool:
+        """A GPS goal is set, a fix is known, and the goal is newer than any odometry-frame goal."""
+        goal = self.board["goal"].latest()
+        gps_goal = self.board["gps_goal"].latest()
+        return (
+            gps_goal is not None
+            and self.board["gps"].value is not None
+            and (goal is None or gps_goal.stamp > goal.stamp)
+        )
+
+    def _goal_key(self) -> tuple[str, float, float] | None:
+        """Where the goal is in its own fixed frame, in metres (lat/lon scaled for a GPS goal): the
+        detour bound starts afresh when this moves, not when the odometry-frame goal does (a GPS
+        goal's odometry position moves with every fix)."""
+        if self._gps_goal_active():
+            g: GpsGoal = self.board["gps_goal"].value
+            return "gps", g.lat_deg * 111_320.0, g.lon_deg * 111_320.0 * math.cos(math.radians(g.lat_deg))
+        goal = self.board["goal"].value
+        return None if goal is None else ("odom", goal.x_m, goal.y_m)
+
     def _goal_odom(self, pose: Pose2D) -> tuple[float, float] | None:
         goal = self.board["goal"].value
-        gps_goal: GpsGoal | None = self.board["gps_goal"].value
-        fix: GpsFix | None = self.board["gps"].value
-        if (
-            gps_goal is not None
-            and fix is not None
-            and (goal is None or self.board["gps_goal"].latest().stamp > self.board["goal"].latest().stamp)
-        ):  # type: ignore[union-attr]
+        if self._gps_goal_active():
+            gps_goal: GpsGoal = self.board["gps_goal"].value
+            fix: GpsFix = self.board["gps"].value
             e, n = enu_from_latlon(gps_goal.lat_deg, gps_goal.lon_deg, fix.lat_deg, fix.lon_deg)
             if self.heading is not None:  # the odometry frame's drift against east/north
                 e, n = self.heading.to_odom(e, n)
@@ -132,7 +148,7 @@ class ObservationTask(Task):
     def compute(self, inputs: Any, now: float) -> Any:
         if inputs is None:
             return None
-        pose, new_cloud, history, goal, prev = inputs
+        pose, new_cloud, history, goal, goal_key, prev = inputs
         if new_cloud is not None:
             # In the worker: only this task's compute touches its cloud buffers (one worker per task).
             self._add_cloud(*new_cloud)
@@ -148,7 +164,7 @@ class ObservationTask(Task):
             out[k] = out[n_l - len(clouds)] if clouds else 0.0
         states = self._states(pose, history)
         polar = goal_polar(pose, goal) if goal is not None else None
-        detour = goal is not None and polar is not None and self.detour.update(goal, polar[0])
+        detour = goal_key is not None and polar is not None and self.detour.update(goal_key, polar[0])
         obs = Observation(pose, now, out, states, goal, polar, len(clouds), detour)
         elev = None
         if raw is not None:

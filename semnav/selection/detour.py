@@ -9,8 +9,8 @@ step, and the robot can follow it for minutes, away from the goal, to the edge o
 more than `budget_m` farther from the goal than the closest it has been, nothing changes. Past
 that, J_goal measures to a point `selection.detour_horizon_m` (h) toward the goal (`goal_within`,
 `selection_now`), where its slope is alpha_1 / (1 + h) per metre instead of alpha_1 / (1 + d),
-until the robot is closer than it has ever been. A new goal (one that moves by more than
-`reset_m`) starts afresh.
+until the robot is closer than it has ever been. A new goal (one that moves by more than `reset_m` in its own frame) starts
+afresh.
 """
 
 from __future__ import annotations
@@ -29,16 +29,17 @@ class DetourGuard:
         self.best_m = math.inf  # the closest the robot has been to the goal
         self.engaged = False
         self.engagements = 0
-        self._goal: tuple[float, float] | None = None
+        self._goal: tuple[str, float, float] | None = None
 
-    def update(self, goal_xy: tuple[float, float], distance_m: float) -> bool:
-        """Whether the goal term should pull harder now, given the goal (odometry frame) and the
-        robot's distance to it."""
+    def update(self, goal: tuple[str, float, float], distance_m: float) -> bool:
+        """Whether the goal term should pull harder now, given the goal as (frame, x [m], y [m]) in
+        a frame where it stays put (a GPS goal's scaled latitude/longitude, not its odometry
+        position, which moves with every fix) and the robot's distance to it."""
         if self.budget_m is None or not math.isfinite(distance_m):
             return False
         g = self._goal
-        if g is None or math.hypot(goal_xy[0] - g[0], goal_xy[1] - g[1]) > self.reset_m:
-            self._goal, self.best_m, self.engaged = (float(goal_xy[0]), float(goal_xy[1])), math.inf, False
+        if g is None or g[0] != goal[0] or math.hypot(goal[1] - g[1], goal[2] - g[2]) > self.reset_m:
+            self._goal, self.best_m, self.engaged = goal, math.inf, False
         if distance_m < self.best_m:
             self.best_m = distance_m
             self.engaged = False  # closer than ever: the detour is over

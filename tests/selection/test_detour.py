@@ -11,7 +11,7 @@ from semnav.selection.scoring import goal_cost
 
 def test_engages_past_the_budget_and_releases_only_closer_than_ever() -> None:
     g = DetourGuard(budget_m=15.0)
-    goal = (100.0, 0.0)
+    goal = ("odom", 100.0, 0.0)
     for d in (100.0, 90.0, 80.0, 85.0, 94.9):  # a 14.9 m detour: within the budget
         assert not g.update(goal, d)
     assert g.best_m == 80.0
@@ -23,11 +23,13 @@ def test_engages_past_the_budget_and_releases_only_closer_than_ever() -> None:
 
 def test_a_new_goal_starts_afresh_and_no_budget_is_the_paper() -> None:
     g = DetourGuard(budget_m=15.0)
-    g.update((100.0, 0.0), 20.0)
-    assert not g.update((0.0, 100.0), 90.0)  # another goal: 90 m is its first distance, no detour
+    g.update(("odom", 100.0, 0.0), 20.0)
+    assert not g.update(("odom", 0.0, 100.0), 90.0)  # another goal: 90 m is its first distance, no detour
     assert g.best_m == 90.0
+    assert g.update(("odom", 3.0, 100.0), 120.0)  # moved 3 m: the same goal, 30 m past its best
+    assert not g.update(("gps", 3.0, 100.0), 120.0)  # a goal of another kind: afresh
     paper = DetourGuard(budget_m=None)
-    assert not any(paper.update((100.0, 0.0), d) for d in (10.0, 500.0))
+    assert not any(paper.update(("odom", 100.0, 0.0), d) for d in (10.0, 500.0))
 
 
 def test_during_a_detour_the_goal_term_prefers_heading_back_by_more() -> None:
