@@ -45,3 +45,32 @@ def test_during_a_detour_the_goal_term_prefers_heading_back_by_more() -> None:
     for s, expect in ((sel, (0.8, 0.9)), (on, (3.3, 3.5))):
         j = goal_cost(trajs, goal, s.alpha1, s.alpha2, np.zeros(2), s.goal_horizon_m)
         assert expect[0] < j[1] - j[0] < expect[1], (s.goal_horizon_m, j)
+
+
+def _observation_run(cfg, xs: list[float]) -> list[bool]:
+    """The observation task's detour flag as the robot drives along x with the goal at (100, 0)."""
+    from runtime.clock import SimClock
+    from runtime.state import make_board
+    from runtime.tasks.observation import ObservationTask
+    from semnav.messages import GoalPose, Odometry
+
+    clock = SimClock()
+    board = make_board(cfg, clock)
+    task = ObservationTask(cfg, board)
+    board["goal"].write(GoalPose(100.0, 0.0))
+    flags = []
+    for k, x in enumerate(xs):
+        t = 0.1 * (k + 1)
+        clock.advance_to(t)
+        board["odom"].write(Odometry(x, 0.0, 0.0, 1.0, 0.0, t))
+        obs, _ = task.compute(task.snapshot(t), t)
+        flags.append(obs.detour)
+    return flags
+
+
+def test_the_observation_task_flags_a_detour_past_the_budget() -> None:
+    cfg = load_config()
+    xs = [0.0, 10.0, 20.0, 10.0, 6.0, 4.0, 10.0, 21.0]  # best 80 m; 94, 96 m out; back past best
+    assert _observation_run(cfg, xs) == [False, False, False, False, False, True, True, False]
+    paper = load_config(sets=["selection.detour_budget_m=null"])
+    assert not any(_observation_run(paper, xs))
