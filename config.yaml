@@ -246,7 +246,7 @@ goal:
   tolerance_m: 1.5
   gps_heading: true             # turn a GPS goal's offset by the odometry frame's heading vs ENU
   gps_heading_window_m: 30.0    # estimated from the fixes over this much travel
-  gps_heading_min_travel_m: 5.0 # 0 (taken as aligned) until this much travel
+  gps_heading_min_travel_m: 10.0 # taken as aligned (estimate 0) until this much travel
 
 zenoh:
   session_config: deploy/zenoh/peer.json5   # JSON5 session config (peer mode), relative to this file

@@ -14,10 +14,14 @@ the fixes' stamps (2-D least squares about the centroids):
     d = atan2(sum_i a_i x b_i, sum_i a_i . b_i),  a_i = enu_i - mean(enu),  b_i = odom_i - mean(odom).
 
 Positions on a straight line fix it as well as a curve does. Until `min_travel_m` has been driven
-the estimate is 0 (the frame is taken as aligned, as it is at the start), and it is held while
-the robot stands still. The window is short enough that the drift within it is small (a few
-hundredths of a radian at the bias above) and long enough that GPS noise averages out (0.3 m per
-fix over 30 m of travel: ~0.005 rad).
+the estimate is 0: the frame is taken as ENU-aligned, as robot_localization's `odom` with an
+absolute heading is (and the simulator's is at the start); an odometry frame that is not aligned
+at the start is found once the robot has driven. The estimate is held while the robot stands
+still, and a fit is refused (the last one kept) when the window's positions spread less than
+`min_travel_m` / 4 RMS (back and forth on the spot) or miss the fitted rotation by more than
+`max_residual_m` RMS (a GPS jump). The window is short enough that the drift within it is small (a
+few hundredths of a radian at the bias above) and long enough that GPS noise averages out (0.3 m
+per fix over 30 m of travel: ~0.005 rad).
 """
 
 from __future__ import annotations
@@ -33,10 +37,18 @@ from semnav.geometry import enu_from_latlon
 class GpsHeading:
     """Rotation from east/north into the odometry frame, from (fix, odometry position) pairs."""
 
-    def __init__(self, window_m: float = 30.0, min_travel_m: float = 5.0, spacing_m: float = 0.5) -> None:
+    def __init__(
+        self,
+        window_m: float = 30.0,
+        min_travel_m: float = 10.0,
+        spacing_m: float = 0.5,
+        max_residual_m: float = 2.0,
+    ) -> None:
         self.window_m = float(window_m)
         self.min_travel_m = float(min_travel_m)
         self.spacing_m = float(spacing_m)
+        self.max_residual_m = float(max_residual_m)
+        self.rejected = 0  # fits refused (too little spread, or too large a residual)
         self._datum: tuple[float, float] | None = None  # (lat, lon) of the first fix
         self._pairs: deque[tuple[float, float, float, float, float]] = deque()  # e, n, x, y, travel
         self._travel = 0.0  # odometry distance driven between stored pairs [m]
@@ -59,15 +71,26 @@ class GpsHeading:
         while self._pairs and self._pairs[0][4] < self._travel - self.window_m:
             self._pairs.popleft()
         if self._travel - self._pairs[0][4] >= self.min_travel_m and len(self._pairs) >= 3:
-            self.yaw_rad = self._fit()
+            fit = self._fit()
+            if fit is None:
+                self.rejected += 1
+            else:
+                self.yaw_rad = fit
 
-    def _fit(self) -> float:
+    def _fit(self) -> float | None:
         p = np.asarray(self._pairs, dtype=np.float64)  # (N, 5)
         a = p[:, 0:2] - p[:, 0:2].mean(axis=0)  # ENU, centred
         b = p[:, 2:4] - p[:, 2:4].mean(axis=0)  # odometry, centred
+        if math.sqrt(float(np.mean(np.sum(b * b, axis=1)))) < 0.25 * self.min_travel_m:
+            return None  # the positions hardly spread: GPS noise would pick the angle
         cross = float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
         dot = float(np.sum(a * b))
-        return math.atan2(cross, dot)
+        yaw = math.atan2(cross, dot)
+        c, s = math.cos(yaw), math.sin(yaw)
+        r = b - np.stack([c * a[:, 0] - s * a[:, 1], s * a[:, 0] + c * a[:, 1]], axis=-1)
+        if math.sqrt(float(np.mean(np.sum(r * r, axis=1)))) > self.max_residual_m:
+            return None  # the fixes do not fit one rotation of the odometry track
+        return yaw
 
     def to_odom(self, east_m: float, north_m: float) -> tuple[float, float]:
         """An east/north offset [m] as an odometry-frame offset."""

@@ -82,3 +82,16 @@ def test_non_finite_fixes_are_ignored() -> None:
     est.add(float("nan"), LON0, (0.0, 0.0))
     est.add(LAT0, float("inf"), (1.0, 0.0))
     assert est.yaw_rad == 0.0 and est.travel_m == 0.0
+
+
+def test_back_and_forth_on_the_spot_keeps_the_last_good_estimate() -> None:
+    est = GpsHeading(window_m=30.0, min_travel_m=10.0)
+    t = np.linspace(0.0, 30.0, 151)
+    odom = drive(est, np.stack([t, 0 * t], axis=-1), np.full(len(t), 0.3), noise_m=0.3)
+    good = est.yaw_rad
+    assert good == pytest.approx(0.3, abs=0.03)
+    # 0.6 m steps back and forth, 60 times: 36 m of travel, ~0.3 m of spread.
+    wiggle = np.array([[30.0 + 0.6 * (k % 2), 0.0] for k in range(60)])
+    drive(est, wiggle, np.full(60, 0.3), noise_m=0.3, seed=7, odom0=odom)
+    # Fits on the wiggle alone would pick an angle out of GPS noise; they are refused.
+    assert est.rejected > 0 and est.yaw_rad == pytest.approx(0.3, abs=0.03)

@@ -164,7 +164,11 @@ class ObservationTask(Task):
             out[k] = out[n_l - len(clouds)] if clouds else 0.0
         states = self._states(pose, history)
         polar = goal_polar(pose, goal) if goal is not None else None
-        detour = goal_key is not None and polar is not None and self.detour.update(goal_key, polar[0])
+        if goal_key is None or polar is None or polar[0] <= self.cfg.goal.tolerance_m:
+            self.detour.reset()  # no goal, or reached: a goal set again later starts afresh
+            detour = False
+        else:
+            detour = self.detour.update(goal_key, polar[0])
         obs = Observation(pose, now, out, states, goal, polar, len(clouds), detour)
         elev = None
         if raw is not None:

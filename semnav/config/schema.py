@@ -447,7 +447,16 @@ class GoalConfig(Section):
     # odometry frame is taken as ENU-aligned (an odometry with an absolute heading).
     gps_heading: bool = True
     gps_heading_window_m: float = Field(30.0, gt=0)
-    gps_heading_min_travel_m: float = Field(5.0, gt=0)
+    gps_heading_min_travel_m: float = Field(10.0, gt=0)  # taken as aligned until this much travel
+
+    @model_validator(mode="after")
+    def _travel_within_window(self) -> GoalConfig:
+        if self.gps_heading_min_travel_m > self.gps_heading_window_m:
+            raise ValueError(
+                f"gps_heading_min_travel_m ({self.gps_heading_min_travel_m}) must not exceed "
+                f"gps_heading_window_m ({self.gps_heading_window_m}): the window never holds that much travel"
+            )
+        return self
 
 
 # --------------------------------------------------------------------------------------------------

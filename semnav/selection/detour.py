@@ -9,8 +9,9 @@ step, and the robot can follow it for minutes, away from the goal, to the edge o
 more than `budget_m` farther from the goal than the closest it has been, nothing changes. Past
 that, J_goal measures to a point `selection.detour_horizon_m` (h) toward the goal (`goal_within`,
 `selection_now`), where its slope is alpha_1 / (1 + h) per metre instead of alpha_1 / (1 + d),
-until the robot is closer than it has ever been. A new goal (one that moves by more than `reset_m` in its own frame) starts
-afresh.
+until the robot is closer than it has ever been. A new goal (one that moves by more than `reset_m`
+in its own frame), a goal reached or no goal at all start afresh. Within `detour_horizon_m` of the
+goal the bound changes nothing (J_goal measures to the goal itself there either way).
 """
 
 from __future__ import annotations
@@ -30,6 +31,10 @@ class DetourGuard:
         self.engaged = False
         self.engagements = 0
         self._goal: tuple[str, float, float] | None = None
+
+    def reset(self) -> None:
+        """Forget the closest distance (the goal was reached or cleared)."""
+        self._goal, self.best_m, self.engaged = None, math.inf, False
 
     def update(self, goal: tuple[str, float, float], distance_m: float) -> bool:
         """Whether the goal term should pull harder now, given the goal as (frame, x [m], y [m]) in

@@ -40,11 +40,12 @@ NOISE_BANK = 1 << 20
 
 @functools.cache
 def noise_bank() -> F32:
-    """(NOISE_BANK,) fixed N(0, 1) draws, made once per process; each scan reads its range and
-    intensity noise as two windows at offsets drawn from the scan's generator, so a scan is a
-    function of its generator alone. The values within a scan are independent draws (a window is
-    shorter than the bank); two scans may share shifted stretches of the same draws, which nothing
-    downstream can tell apart, at ~1 ms less per scan than drawing ~50,000 normals twice."""
+    """(NOISE_BANK,) fixed N(0, 1) draws, made once per process. Each scan reads its range noise
+    from a window at an offset drawn from the scan's generator (so a scan is a function of its
+    generator alone) and its intensity noise from the window right after it: the values within a
+    scan are distinct draws (2 x 65,536 rays at most, fewer than the bank holds). Two scans may
+    share shifted stretches of the same draws, which nothing downstream can tell apart, at ~1 ms
+    less per scan than drawing ~50,000 normals twice."""
     return np.random.default_rng(0x5E4A).standard_normal(NOISE_BANK, dtype=np.float32)
 
 
@@ -197,12 +198,13 @@ class LidarSim:
         if rng is not None and cfg.dropout > 0:
             flat = flat[rng.random(flat.size) >= cfg.dropout]
         n = flat.size
-        # Range and intensity noise: two windows of the pre-drawn N(0, 1) bank at random offsets.
-        noisy = rng is not None
-        bank = noise_bank() if noisy else np.zeros(1, np.float32)
-        offs = rng.integers(0, bank.size, 2) if noisy else np.zeros(2, np.int64)
-        sigma_r = cfg.range_noise_m if noisy else 0.0
-        sigma_i = INTENSITY_NOISE if noisy else 0.0
+        # Range and intensity noise: two consecutive windows of the pre-drawn N(0, 1) bank.
+        if rng is not None:
+            bank, off_r = noise_bank(), int(rng.integers(0, NOISE_BANK))
+            sigma_r, sigma_i = cfg.range_noise_m, INTENSITY_NOISE
+        else:
+            bank, off_r, sigma_r, sigma_i = np.zeros(1, np.float32), 0, 0.0, 0.0
+        off_i = (off_r + n) % bank.size  # right after the range noise's window: no draw used twice
         pts = np.empty((n, 4), dtype=np.float32)
         classes = np.empty(n, dtype=np.uint8)
         ring = np.empty(n, dtype=np.uint16)
@@ -224,8 +226,8 @@ class LidarSim:
             self._reflectivity,
             self.max_range_m,
             bank,
-            int(offs[0]),
-            int(offs[1]),
+            off_r,
+            off_i,
             float(sigma_r),
             float(sigma_i),
             pts,
@@ -388,6 +390,8 @@ def canopy_entries(
     range r, ((r - along)^2 + perp^2) / R^2 + (z0 + m r - z_c)^2 / h^2 = 1, and keep its nearer root.
     """
     for p in range(col.shape[0]):
+        if rad[p] <= 0.0 or hh[p] <= 0.0:
+            continue  # a canopy of no size: nothing to enter
         c = col[p]
         a, b = starts[c], starts[c + 1]
         while a < b:  # first sorted ray of the column with slope >= lo

@@ -74,3 +74,41 @@ def test_the_observation_task_flags_a_detour_past_the_budget() -> None:
     assert _observation_run(cfg, xs) == [False, False, False, False, False, True, True, False]
     paper = load_config(sets=["selection.detour_budget_m=null"])
     assert not any(_observation_run(paper, xs))
+
+
+def test_reaching_the_goal_starts_afresh() -> None:
+    cfg = load_config()
+    # best 80 m, then at the goal (reached), then 30 m out: a goal set again is not a detour.
+    assert _observation_run(cfg, [20.0, 100.0 - cfg.goal.tolerance_m / 2, 70.0]) == [False, False, False]
+
+
+def test_a_gps_goal_is_one_goal_while_its_odometry_position_moves_with_the_fixes() -> None:
+    """The detour bound counts from the closest approach to a GPS goal, although the goal's
+    odometry-frame position moves with every noisy fix."""
+    from runtime.clock import SimClock
+    from runtime.state import make_board
+    from runtime.tasks.observation import ObservationTask
+    from semnav.geometry import latlon_from_enu
+    from semnav.messages import GpsFix, GpsGoal, Odometry
+
+    cfg = load_config()
+    clock = SimClock()
+    board = make_board(cfg, clock)
+    task = ObservationTask(cfg, board)
+    lat0, lon0 = 52.0, 13.0
+    board["gps_goal"].write(GpsGoal(*latlon_from_enu(100.0, 0.0, lat0, lon0)))
+    rng = np.random.default_rng(0)
+    xs = np.r_[np.linspace(0.0, 20.0, 41), np.linspace(20.0, 0.0, 41)]  # 80 m, back to 100 m out
+    flags = []
+    for k, x in enumerate(xs):
+        t = 0.2 * (k + 1)
+        clock.advance_to(t)
+        e, n = rng.normal(0.0, 0.3, 2) + np.array([x, 0.0])
+        board["gps"].write(GpsFix(*latlon_from_enu(float(e), float(n), lat0, lon0), 0.0, t))
+        board["odom"].write(Odometry(float(x), 0.0, 0.0, 1.0, 0.0, t))
+        obs, _ = task.compute(task.snapshot(t), t)
+        flags.append(obs.detour)
+    d = 100.0 - xs
+    back = np.arange(len(xs)) >= 41  # the way back out
+    assert not any(np.array(flags)[~back | (d < 94.0)])  # the approach, and back within the budget
+    assert all(np.array(flags)[back & (d > 96.5)])  # 15 m past the closest, fixes' noise and all

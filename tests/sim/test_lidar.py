@@ -5,8 +5,9 @@ import math
 import numpy as np
 
 from semnav.config import RootConfig
+from semnav.config.loader import with_overrides
 from semnav.sim.classes import SimClass
-from semnav.sim.lidar import LidarSim
+from semnav.sim.lidar import INTENSITY_NOISE, LidarSim
 from semnav.sim.world import add_tree, flat_world
 
 
@@ -83,19 +84,40 @@ def test_dropout_and_noise_are_seeded(cfg: RootConfig) -> None:
 
 
 def test_noise_has_its_configured_spread_and_differs_between_scans(cfg: RootConfig) -> None:
+    cfg = with_overrides(cfg, ["lidar.dropout=0"])  # every scan keeps the same rays
     world = flat_world(80.0)
     lidar = LidarSim(cfg.lidar, cfg.sim)
     clean = lidar.scan(world, (40.0, 40.0, 0.0), rng=None)
-    key = clean.column.astype(np.int64) * cfg.lidar.beams + clean.ring
-    errs = []
-    for seed in (1, 2):
-        s = lidar.scan(world, (40.0, 40.0, 0.0), rng=np.random.default_rng(seed))
-        k = s.column.astype(np.int64) * cfg.lidar.beams + s.ring
-        both, i_s, i_c = np.intersect1d(k, key, return_indices=True)
-        err = np.full(cfg.lidar.columns * cfg.lidar.beams, np.nan)
-        err[both] = s.range_m[i_s] - clean.range_m[i_c]
+    scans = [lidar.scan(world, (40.0, 40.0, 0.0), rng=np.random.default_rng(seed)) for seed in (1, 2)]
+    errs, inten = [], []
+    for s in scans:
+        np.testing.assert_array_equal(s.ring, clean.ring)
+        np.testing.assert_array_equal(s.column, clean.column)
+        err = s.range_m - clean.range_m
         errs.append(err)
-        assert abs(np.nanstd(err) / cfg.lidar.range_noise_m - 1) < 0.05
-        assert abs(np.nanmean(err)) < 0.1 * cfg.lidar.range_noise_m
-    ok = np.isfinite(errs[0]) & np.isfinite(errs[1])
-    assert abs(np.corrcoef(errs[0][ok], errs[1][ok])[0, 1]) < 0.05  # not the same noise twice
+        assert abs(err.std() / cfg.lidar.range_noise_m - 1) < 0.05
+        assert abs(err.mean()) < 0.1 * cfg.lidar.range_noise_m
+        di = s.points[:, 3] - clean.points[:, 3]
+        inside = (clean.points[:, 3] > 0.1) & (clean.points[:, 3] < 0.9)  # away from the clipping
+        inten.append(di[inside])
+        assert abs(di[inside].std() / INTENSITY_NOISE - 1) < 0.1
+        assert abs(np.corrcoef(err[inside], di[inside])[0, 1]) < 0.05  # range and intensity apart
+    assert abs(np.corrcoef(errs[0], errs[1])[0, 1]) < 0.05  # not the same noise twice
+
+
+def test_a_canopy_of_no_depth_is_not_entered() -> None:
+    from semnav.sim.lidar import canopy_entries
+
+    one = np.ones(1)
+    out = np.full(4, np.inf)
+    starts = np.array([0, 4], np.int64)
+    slopes = np.linspace(-0.2, 0.2, 4)
+    args = (np.zeros(1, np.int64), 10.0 * one, 0.0 * one, 3.0 * one, 1.0 * one)
+    canopy_entries(
+        *args, 0.0 * one, -one, one, 1.0, starts, slopes, np.arange(4), 0.1, np.full(4, np.inf), out
+    )
+    assert np.isinf(out).all()  # h = 0: no spheroid (and no division by zero)
+    canopy_entries(
+        *args, 2.0 * one, -one, one, 1.0, starts, slopes, np.arange(4), 0.1, np.full(4, np.inf), out
+    )
+    assert np.isfinite(out).all() and (out > 6.0).all() and (out < 10.0).all()
