@@ -21,7 +21,7 @@ still, and a fit is refused (the last one kept) when the window's positions spre
 `min_travel_m` / 4 RMS (back and forth on the spot) or miss the fitted rotation by more than
 `max_residual_m` RMS (a GPS jump). The window is short enough that the drift within it is small (a
 few hundredths of a radian at the bias above) and long enough that GPS noise averages out (0.3 m
-per fix over 30 m of travel: ~0.005 rad).
+per fix over 30 m of travel: ~0.005 rad by a rough estimate; the tests check 0.02 rad on 60 m).
 """
 
 from __future__ import annotations

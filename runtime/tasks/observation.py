@@ -27,6 +27,7 @@ from semnav.config.schema import RootConfig
 from semnav.control.obstacles import obstacle_map_from_heights, remember_obstacles
 from semnav.data.voxel import voxelise
 from semnav.geometry import (
+    EARTH_RADIUS_M,
     Pose2D,
     enu_from_latlon,
     finite_rows,
@@ -127,7 +128,8 @@ class ObservationTask(Task):
         goal's odometry position moves with every fix)."""
         if self._gps_goal_active():
             g: GpsGoal = self.board["gps_goal"].value
-            return "gps", g.lat_deg * 111_320.0, g.lon_deg * 111_320.0 * math.cos(math.radians(g.lat_deg))
+            lat, lon = math.radians(g.lat_deg), math.radians(g.lon_deg)
+            return "gps", lat * EARTH_RADIUS_M, lon * EARTH_RADIUS_M * math.cos(lat)
         goal = self.board["goal"].value
         return None if goal is None else ("odom", goal.x_m, goal.y_m)
 
