@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import ndimage
 
 from runtime.state import Observation
 from semnav.config.loader import with_overrides
@@ -41,7 +42,14 @@ from semnav.sim.world import World
 
 F64 = NDArray[np.float64]
 
-MAP_MARGIN_M = 0.2  # map-upper-bound: clearance beyond half the footprint [m]
+# map-upper-bound's costmap inflation (Nav2's inflation layer): cells nearer a strict cell than the
+# footprint's circumscribed radius (plus the grid's own half-diagonal, since a block is strict when
+# any of its cells is) are lethal; beyond that an exponentially decaying cost keeps the path off
+# obstacles it could only just clear, out to MAP_INFLATION_M. DWA cannot see holes, so the path's
+# clearance is all that keeps the robot out of them.
+MAP_INFLATION_M = 1.5  # inflation radius [m]
+MAP_INFLATION_COST = 2.0  # added node cost at the lethal radius (a class cost of 2)
+MAP_INFLATION_DECAY = 3.0  # cost scaling factor [1/m]
 _NO_SLOPE_FILTER = "collision.theta_max_deg=89.0"
 _GOAL_ONLY = 'selection.scorers=[{"name": "goal", "weight": 1.0}]'
 
@@ -161,6 +169,24 @@ class StraightSource:
         return traj[None], np.ones(1, dtype=bool)
 
 
+def inflated_map_grid(
+    world: World, table: ClassTable, resolution_m: float, footprint_m: float, cost_weight: float
+) -> CostGrid:
+    """The map upper bound's costmap: `CostGrid` with a Nav2-like inflation layer.
+
+    lethal radius r_l = the square footprint's half-diagonal + the grid's half-diagonal; a cell at
+    distance d from the nearest strict cell gets node cost inf for d <= r_l, else its class cost
+    plus MAP_INFLATION_COST * exp(-MAP_INFLATION_DECAY * (d - r_l)) while d < MAP_INFLATION_M.
+    """
+    lethal_m = math.sqrt(0.5) * (footprint_m + resolution_m)
+    grid = CostGrid.from_world(world, table, resolution_m, lethal_m, cost_weight)
+    d = ndimage.distance_transform_edt(~grid.strict) * grid.resolution_m  # (H, W) [m]
+    extra = np.where(
+        d < MAP_INFLATION_M, MAP_INFLATION_COST * np.exp(-MAP_INFLATION_DECAY * (d - lethal_m)), 0.0
+    )
+    return CostGrid(grid.resolution_m, grid.node_cost + extra, grid.strict)
+
+
 class MapSource:
     """One candidate: the optimal path to the goal on the ground-truth semantic map, N_w waypoints.
 
@@ -180,12 +206,17 @@ class MapSource:
         self.n = cfg.model.n_waypoints
         self.step_m = cfg.planner.cruise_speed_mps * cfg.model.waypoint_dt_s
         self.goal = np.asarray(goal_xy, np.float64)
-        # A finer grid than the reference's, with strict cells grown by half the footprint plus
-        # a margin, so the path it hands the local planner keeps the robot's body clear.
+        # A finer grid than the reference's, inflated as Nav2's costmap is (`inflated_map_grid`), so
+        # the path it hands the local planner keeps the robot's body clear in any heading.
         lab = cfg.labels
-        inflation = 0.5 * cfg.robot.footprint_m + MAP_MARGIN_M
-        for res, infl in ((lab.plan_resolution_m, inflation), (lab.route_resolution_m, lab.inflation_m)):
-            self.grid: CostGrid = CostGrid.from_world(world, ClassTable(cfg.sim), res, infl, lab.cost_weight)
+        table = ClassTable(cfg.sim)
+        for res, fine in ((lab.plan_resolution_m, True), (lab.route_resolution_m, False)):
+            if fine:
+                self.grid: CostGrid = inflated_map_grid(
+                    world, table, res, cfg.robot.footprint_m, lab.cost_weight
+                )
+            else:  # fall back to the reference grid
+                self.grid = CostGrid.from_world(world, table, res, lab.inflation_m, lab.cost_weight)
             gi, gj = self.grid.to_cell(self.goal)
             self.dist, self.pred = grid_dijkstra(self.grid.node_cost, (gi, gj), self.grid.resolution_m)
             si, sj = self.grid.to_cell(np.asarray(start[:2], np.float64))
