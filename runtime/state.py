@@ -8,6 +8,7 @@ its own inputs) and the plan from `safety.plan_timeout_s`.
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -19,7 +20,8 @@ from runtime.clock import Clock
 from runtime.slots import SlotBoard
 from semnav.config.schema import RootConfig
 from semnav.control.obstacles import ObstacleMap
-from semnav.geometry import Pose2D
+from semnav.data.voxel import voxelise
+from semnav.geometry import Pose2D, planar_to_matrix4, transform_points3
 from semnav.selection.elevation import ElevationMap
 from semnav.selection.keepout import KeepOutCells
 
@@ -84,17 +86,87 @@ class PoseHistory:
 
 
 @dataclass(frozen=True)
+class VoxelSettings:
+    voxel_m: float  # model.voxel_m
+    n_points: int  # N_p
+    max_range_m: float | None  # labels.cloud_max_range_m: cropped as the training clouds were
+
+
+class StoredCloud:
+    """One LiDAR cloud in the base frame of the pose it was taken at, voxelised when first read.
+
+    Its voxel sample is drawn from its own generator (seeded by the task's seed and the cloud's
+    sequence number), so when, or in which thread, it is voxelised changes nothing. Two threads
+    that read it at once both compute the same array; either result is kept.
+    """
+
+    __slots__ = ("_vox", "points", "pose", "seed")
+
+    def __init__(self, points: NDArray[np.float32], pose: Pose2D, seed: tuple[int, int]):
+        self.points = points  # (M, 4) finite, base frame at `pose`; never written
+        self.pose = pose
+        self.seed = seed
+        self._vox: NDArray[np.float32] | None = None
+
+    def voxelised(self, vs: VoxelSettings) -> NDArray[np.float32]:
+        """(N_p, 4) float32 (zeros for an empty cloud)."""
+        vox = self._vox
+        if vox is None:
+            rng = np.random.default_rng(self.seed)
+            vox, _ = voxelise(self.points, vs.voxel_m, vs.n_points, rng, vs.max_range_m)
+            self._vox = vox
+        return vox
+
+
+@dataclass(frozen=True)
+class CloudStack:
+    """NaVAE's LiDAR input (Sec. III-A.1), built only when a reader asks for it.
+
+    The observation task runs at the LiDAR's rate (10 Hz) and the generator at 0.5 Hz, so building
+    the (N_l, N_p, 4) stack at every scan would voxelise ~17 of every 20 clouds for nothing.
+    """
+
+    clouds: tuple[StoredCloud, ...]  # the last N_l or fewer, oldest first
+    n_l: int
+    settings: VoxelSettings
+
+    def in_frame(self, pose: Pose2D) -> NDArray[np.float32]:
+        """(N_l, N_p, 4) voxelised, in the base frame of `pose`, oldest first. Before N_l clouds
+        exist the oldest is repeated, so the network sees real points, not zeros."""
+        n_l, n_p = self.n_l, self.settings.n_points
+        out = np.zeros((n_l, n_p, 4), np.float32)
+        first = n_l - len(self.clouds)
+        for k, c in enumerate(self.clouds):
+            vox = c.voxelised(self.settings)
+            out[first + k] = (
+                vox if c.pose == pose else transform_points3(vox, planar_to_matrix4(c.pose.relative_to(pose)))
+            )
+        if self.clouds:
+            out[:first] = out[first]
+        return out
+
+
+@dataclass(frozen=True)
 class Observation:
-    """Observation processing's output: NaVAE's inputs at one instant."""
+    """Observation processing's output: NaVAE's inputs at one instant.
+
+    `clouds` is computed on first read (`CloudStack.in_frame`), in the reader's thread.
+    """
 
     pose: Pose2D  # odom pose of the current base frame
     stamp: float  # monotonic time [s]
-    clouds: NDArray[np.float32]  # (N_l, N_p, 4) voxelised, in the current base frame, oldest first
+    cloud_stack: CloudStack | NDArray[np.float32]  # or the (N_l, N_p, 4) array itself
     states: NDArray[np.float32]  # (S, 4) x, y, vx, vy in the current base frame, oldest first
     goal_odom: tuple[float, float] | None
     goal_polar: tuple[float, float] | None  # (rho [m], theta [rad]) in the robot frame
     n_clouds: int  # how many real clouds are behind `clouds` (< N_l right after start)
     detour: bool = False  # strayed past the detour budget: J_goal pulls harder (selection.detour)
+
+    @functools.cached_property
+    def clouds(self) -> NDArray[np.float32]:
+        """(N_l, N_p, 4) voxelised, in the current base frame, oldest first."""
+        cs = self.cloud_stack
+        return cs.in_frame(self.pose) if isinstance(cs, CloudStack) else cs
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,9 @@
 """Observation processing: clouds, state history and goal, in the current base frame.
 
-Each new LiDAR cloud is moved into the base frame (lidar mount from config), voxelised once to N_p
-points and kept with the odometry pose it was taken at; the last N_l are re-expressed in the
-current base frame at every step (NaVAE's LiDAR input, Sec. III-A.1). The elevation map is built
+Each new LiDAR cloud is moved into the base frame (lidar mount from config) and kept with the
+odometry pose it was taken at; the last N_l go out with every observation as a `CloudStack`,
+voxelised to N_p points and re-expressed in the current base frame only when the generator reads
+them (NaVAE's LiDAR input, Sec. III-A.1; runtime.state.CloudStack). The elevation map is built
 from the full newest scan; the cells it leaves unknown (the LiDAR's near blind ring) keep the
 heights earlier scans saw there for `elevation.fill_s` (semnav.selection.elevation.carry_forward),
 and the local planner's obstacle cells it cannot see stay for `elevation.memory_s`
@@ -21,11 +22,18 @@ from typing import Any
 import numpy as np
 
 from runtime.slots import SlotBoard
-from runtime.state import ElevationState, GoalState, Observation, PoseHistory
+from runtime.state import (
+    CloudStack,
+    ElevationState,
+    GoalState,
+    Observation,
+    PoseHistory,
+    StoredCloud,
+    VoxelSettings,
+)
 from runtime.task import Task
 from semnav.config.schema import RootConfig
 from semnav.control.obstacles import obstacle_map_from_heights, remember_obstacles
-from semnav.data.voxel import voxelise
 from semnav.geometry import (
     EARTH_RADIUS_M,
     Pose2D,
@@ -57,8 +65,9 @@ class ObservationTask(Task):
         self.cfg = cfg
         self.board = board
         self.T_base_lidar = np.asarray(cfg.lidar.T_base_lidar, dtype=np.float64)
-        self.rng = np.random.default_rng(seed)
-        self.clouds: deque[tuple[np.ndarray, Pose2D]] = deque(maxlen=cfg.model.n_clouds)
+        self.seed = seed
+        self.voxel = VoxelSettings(cfg.model.voxel_m, cfg.model.n_points, cfg.labels.cloud_max_range_m)
+        self.clouds: deque[StoredCloud] = deque(maxlen=cfg.model.n_clouds)
         self.raw: tuple[np.ndarray, Pose2D, float] | None = None  # newest full cloud (base frame)
         self.history: deque[tuple[float, Pose2D, float]] = deque(maxlen=cfg.model.history_states)
         self._lidar_seq = 0
@@ -83,7 +92,7 @@ class ObservationTask(Task):
         if lidar is not None and lidar.seq != self._lidar_seq:
             self._lidar_seq = lidar.seq
             at = self.poses.at(lidar.value.stamp_s) if self.poses is not None else None
-            new_cloud = (lidar.value, at or pose)  # transformed and voxelised off the loop
+            new_cloud = (lidar.value, at or pose, lidar.seq)  # transformed off the loop
         gps = self.board["gps"].latest()
         if gps is not None and gps.seq != self._gps_seq and self.heading is not None:
             self._gps_seq = gps.seq
@@ -96,7 +105,7 @@ class ObservationTask(Task):
         prev = self.board["elevation"].value
         return pose, new_cloud, list(self.history), self._goal_odom(pose), self._goal_key(), prev
 
-    def _add_cloud(self, cloud: PointCloud, pose: Pose2D) -> None:
+    def _add_cloud(self, cloud: PointCloud, pose: Pose2D, seq: int) -> None:
         pts = cloud.points
         if cloud.frame_id not in BASE_FRAMES:
             pts = transform_points3(pts, self.T_base_lidar)
@@ -105,12 +114,9 @@ class ObservationTask(Task):
             pts = pts[finite]
         if len(pts) == 0:
             self.empty_clouds += 1
-        # Cropped as the training clouds were (semnav.data.datagen), so NaVAE sees what it learnt.
         self.raw = (pts, pose, cloud.stamp_s)
-        vox, _ = voxelise(
-            pts, self.cfg.model.voxel_m, self.cfg.model.n_points, self.rng, self.cfg.labels.cloud_max_range_m
-        )
-        self.clouds.append((vox, pose))
+        # Voxelised (cropped as the training clouds were) only if the generator reads it.
+        self.clouds.append(StoredCloud(pts, pose, (self.seed, seq)))
 
     def _gps_goal_active(self) -> bool:
         """A GPS goal is set, a fix is known, and the goal is newer than any odometry-frame goal."""
@@ -154,16 +160,8 @@ class ObservationTask(Task):
         if new_cloud is not None:
             # In the worker: only this task's compute touches its cloud buffers (one worker per task).
             self._add_cloud(*new_cloud)
-        clouds, raw = list(self.clouds), self.raw
-        n_l, n_p = self.cfg.model.n_clouds, self.cfg.model.n_points
-        out = np.zeros((n_l, n_p, 4), np.float32)
-        for k, (vox, cpose) in enumerate(clouds):
-            T = planar_to_matrix4(cpose.relative_to(pose))
-            moved = transform_points3(vox, T)
-            out[n_l - len(clouds) + k] = moved
-        # Before N_l clouds exist, repeat the oldest so the network sees real points, not zeros.
-        for k in range(n_l - len(clouds)):
-            out[k] = out[n_l - len(clouds)] if clouds else 0.0
+        stack = CloudStack(tuple(self.clouds), self.cfg.model.n_clouds, self.voxel)
+        raw = self.raw
         states = self._states(pose, history)
         polar = goal_polar(pose, goal) if goal is not None else None
         if goal_key is None or polar is None or polar[0] <= self.cfg.goal.tolerance_m:
@@ -171,7 +169,7 @@ class ObservationTask(Task):
             detour = False
         else:
             detour = self.detour.update(goal_key, polar[0])
-        obs = Observation(pose, now, out, states, goal, polar, len(clouds), detour)
+        obs = Observation(pose, now, stack, states, goal, polar, len(stack.clouds), detour)
         elev = None
         if raw is not None:
             # The full newest scan (not the voxelised network input), moved to the current pose.
