@@ -9,9 +9,10 @@ basel               the generator trained with the MUSE-VAE ELBO (semnav/assets/
 nocol               the generator trained without L_col (semnav/assets/navae/nocol)
 dwa                 planner.kind=dwa (the default planner: same as sem-navae, named for the table)
 pure-pursuit        planner.kind=pure_pursuit
-map-upper-bound     one candidate, the global Dijkstra path on the ground-truth semantic map;
-                    perfect localisation (odometry noise off, as AMCL on the known map), no
-                    slope filter, fixf; same local planner (the paper's Nav2 row)
+map-upper-bound     one candidate, the global Dijkstra path on the ground-truth semantic map,
+                    inflated as Nav2's costmap (`inflated_map_grid`); perfect localisation
+                    (odometry noise off, as AMCL on the known map), no slope filter, fixf;
+                    same local planner (the paper's Nav2 row)
 mapless-geometric   NaVAE candidates scored by the goal term only (no semantics; MTG-like)
 straight-dwa        one straight candidate to the goal, no slope filter, goal term only: DWA
                     alone avoids what it meets
