@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import inspect
 import signal
 import sys
@@ -97,6 +98,11 @@ class RealtimeScheduler:
         # default 5 ms GIL switch interval the loop could wait that long to run a 50 Hz step.
         switch_before = sys.getswitchinterval()
         sys.setswitchinterval(min(switch_before, GIL_SWITCH_INTERVAL_S))
+        # What exists before the loop starts (models, compiled kernels, config) lives for the whole
+        # run. Frozen, a full collection no longer walks it while the 50 Hz planner waits: with
+        # CLIPSeg loaded, gen-2 passes over ~0.5 M objects paused every thread for 40-240 ms.
+        gc.collect()
+        gc.freeze()
         n_heavy = sum(t.heavy for t in self.tasks)
         self._executor = ThreadPoolExecutor(max_workers=max(1, n_heavy), thread_name_prefix="semnav-heavy")
         installed: list[int] = []
@@ -120,7 +126,8 @@ class RealtimeScheduler:
             await self._shutdown(running)
             for sig in installed:
                 loop.remove_signal_handler(sig)
-            sys.setswitchinterval(switch_before)  # a process-wide setting: give it back
+            sys.setswitchinterval(switch_before)  # process-wide settings: give them back
+            gc.unfreeze()
         return self.stop_reason or "stopped"
 
     async def _shutdown(self, running: list[asyncio.Task[None]]) -> None:

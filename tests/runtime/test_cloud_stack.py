@@ -50,7 +50,9 @@ def test_clouds_are_voxelised_only_when_read_and_equal_the_eager_stack() -> None
     want = np.zeros((m.n_clouds, m.n_points, 4), np.float32)
     for k, (cloud, pose, seq) in enumerate(sent[-m.n_clouds :]):
         pts = cloud.points[np.isfinite(cloud.points).all(axis=1)]
-        vox, _ = voxelise(pts, m.voxel_m, m.n_points, np.random.default_rng((7, seq)), cfg.labels.cloud_max_range_m)
+        vox, _ = voxelise(
+            pts, m.voxel_m, m.n_points, np.random.default_rng((7, seq)), cfg.labels.cloud_max_range_m
+        )
         want[k] = transform_points3(vox, planar_to_matrix4(pose.relative_to(last.pose)))
     got = last.clouds
     assert got.shape == (m.n_clouds, m.n_points, 4) and np.array_equal(got, want)

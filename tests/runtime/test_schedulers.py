@@ -1,4 +1,5 @@
 import asyncio
+import gc
 import os
 import signal
 import threading
@@ -160,6 +161,21 @@ def test_realtime_scheduler_runs_the_same_tasks():
     assert 4 <= seg.count <= 6
     # cancelled in registration order, each task's on_stop called
     assert [n for t, n in journal if t == "stop"] == ["planner", "seg"]
+
+
+def test_realtime_run_freezes_what_existed_before_it_and_gives_it_back():
+    """A full collection must not walk the models loaded at start-up while the planner waits."""
+    seen = []
+
+    class Probe(Task):
+        def step(self, now):
+            seen.append(gc.get_freeze_count())
+
+    sched = RealtimeScheduler([Probe("probe", 50.0)], handle_signals=False)
+    assert gc.get_freeze_count() == 0
+    asyncio.run(sched.run(duration_s=0.2))
+    assert seen and min(seen) > 0  # frozen while the tasks ran
+    assert gc.get_freeze_count() == 0  # a process-wide setting, given back
 
 
 def test_realtime_heavy_task_runs_off_the_loop():
