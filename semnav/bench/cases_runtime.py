@@ -131,11 +131,13 @@ def measure(ctx: BenchContext) -> dict[str, Any]:
     import torch
 
     from semnav.bench.cases_models import _generator
+    from semnav.jit import warm_up
 
     cfg = ctx.cfg
     seg, seg_note = _segmenter(ctx)
     gen, gen_note = _generator(ctx)
     frames = _frames(cfg)
+    warm_up()  # as `semnav run` does (RuntimeApp.build): no kernel compiles inside the timed loop
     seg.segment(frames[1][0])  # warm-up (allocations, one-off kernels)
     torch.set_num_threads(max(1, ctx.threads - 1))  # leave the loop a core on a 2-core machine
     duration = 8.0 if ctx.quick else 30.0
