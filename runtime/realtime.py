@@ -31,6 +31,31 @@ GIL_SWITCH_INTERVAL_S = 0.0005
 
 Hook = Callable[[], Any | Awaitable[Any]]
 
+_freezes = 0  # schedulers running in this process that froze the collector (see _freeze_startup)
+
+
+def _freeze_startup() -> bool:
+    """Move what exists before the loop starts (models, compiled kernels, config: it lives for the
+    whole run) out of the garbage collector's reach, so that a full collection does not walk it
+    while the 50 Hz planner waits (a 325 ms gen-2 pass was seen inside the loop with CLIPSeg
+    loaded). Returns whether this call froze; a process that froze before is left as it is."""
+    global _freezes
+    if _freezes == 0 and gc.get_freeze_count() > 0:
+        return False  # frozen by the host process: not ours to undo
+    gc.collect()
+    gc.freeze()
+    _freezes += 1
+    return True
+
+
+def _unfreeze(froze: bool) -> None:
+    """Undo `_freeze_startup` when the last scheduler that froze stops."""
+    global _freezes
+    if froze:
+        _freezes -= 1
+        if _freezes == 0:
+            gc.unfreeze()
+
 
 class RealtimeScheduler:
     def __init__(
@@ -98,24 +123,23 @@ class RealtimeScheduler:
         # default 5 ms GIL switch interval the loop could wait that long to run a 50 Hz step.
         switch_before = sys.getswitchinterval()
         sys.setswitchinterval(min(switch_before, GIL_SWITCH_INTERVAL_S))
-        # What exists before the loop starts (models, compiled kernels, config) lives for the whole
-        # run. Frozen, a full collection no longer walks it while the 50 Hz planner waits: with
-        # CLIPSeg loaded, gen-2 passes over ~0.5 M objects paused every thread for 40-240 ms.
-        gc.collect()
-        gc.freeze()
-        n_heavy = sum(t.heavy for t in self.tasks)
-        self._executor = ThreadPoolExecutor(max_workers=max(1, n_heavy), thread_name_prefix="semnav-heavy")
         installed: list[int] = []
-        if self.handle_signals:
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
-                    loop.add_signal_handler(sig, self.request_stop, signal.Signals(sig).name)
-                    installed.append(sig)
-        running = [asyncio.create_task(self._run_task(t), name=t.name) for t in self.tasks]
-        for hook in self.loop_hooks:
-            await _call(hook)
-        self.log.info("scheduler started", tasks={t.name: t.rate_hz for t in self.tasks})
+        running: list[asyncio.Task[None]] = []
+        froze = _freeze_startup()
         try:
+            n_heavy = sum(t.heavy for t in self.tasks)
+            self._executor = ThreadPoolExecutor(
+                max_workers=max(1, n_heavy), thread_name_prefix="semnav-heavy"
+            )
+            if self.handle_signals:
+                for sig in (signal.SIGINT, signal.SIGTERM):
+                    with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
+                        loop.add_signal_handler(sig, self.request_stop, signal.Signals(sig).name)
+                        installed.append(sig)
+            running = [asyncio.create_task(self._run_task(t), name=t.name) for t in self.tasks]
+            for hook in self.loop_hooks:
+                await _call(hook)
+            self.log.info("scheduler started", tasks={t.name: t.rate_hz for t in self.tasks})
             if duration_s is None:
                 await self._stop.wait()
             else:
@@ -127,13 +151,13 @@ class RealtimeScheduler:
             for sig in installed:
                 loop.remove_signal_handler(sig)
             sys.setswitchinterval(switch_before)  # process-wide settings: give them back
-            gc.unfreeze()
+            _unfreeze(froze)
         return self.stop_reason or "stopped"
 
     async def _shutdown(self, running: list[asyncio.Task[None]]) -> None:
         self.log.info("stopping", reason=self.stop_reason)
         deadline = self.clock.now() + self.stop_timeout_s
-        for task, handle in zip(self.tasks, running, strict=True):
+        for task, handle in zip(self.tasks[: len(running)], running, strict=True):  # [] if start-up failed
             handle.cancel()
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await asyncio.wait_for(handle, max(0.01, deadline - self.clock.now()))

@@ -172,10 +172,26 @@ def test_realtime_run_freezes_what_existed_before_it_and_gives_it_back():
             seen.append(gc.get_freeze_count())
 
     sched = RealtimeScheduler([Probe("probe", 50.0)], handle_signals=False)
-    assert gc.get_freeze_count() == 0
+    before = gc.get_freeze_count()
     asyncio.run(sched.run(duration_s=0.2))
-    assert seen and min(seen) > 0  # frozen while the tasks ran
-    assert gc.get_freeze_count() == 0  # a process-wide setting, given back
+    assert seen and min(seen) > before  # frozen while the tasks ran
+    assert gc.get_freeze_count() == before  # a process-wide setting, given back
+
+
+def test_realtime_start_up_failure_still_gives_back_the_process_settings():
+    """A loop hook that raises (e.g. a driver that cannot start) must not leave the collector
+    frozen or the GIL switch interval changed for the rest of the process."""
+    import sys
+
+    def boom():
+        raise RuntimeError("driver failed")
+
+    sched = RealtimeScheduler([Counter("planner", 50.0, [])], handle_signals=False)
+    sched.loop_hooks.append(boom)
+    before, switch = gc.get_freeze_count(), sys.getswitchinterval()
+    with pytest.raises(RuntimeError, match="driver failed"):
+        asyncio.run(sched.run(duration_s=0.2))
+    assert gc.get_freeze_count() == before and sys.getswitchinterval() == switch
 
 
 def test_realtime_heavy_task_runs_off_the_loop():
