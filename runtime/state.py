@@ -164,7 +164,11 @@ class Observation:
 
     @functools.cached_property
     def clouds(self) -> NDArray[np.float32]:
-        """(N_l, N_p, 4) voxelised, in the current base frame, oldest first."""
+        """(N_l, N_p, 4) voxelised, in the current base frame, oldest first.
+
+        Read only in the generator's worker (runtime.candidates). On Python 3.11 a cached_property
+        holds one lock for all instances, so a second reader elsewhere (never the event loop)
+        would wait for the first one's voxelising."""
         cs = self.cloud_stack
         return cs.in_frame(self.pose) if isinstance(cs, CloudStack) else cs
 

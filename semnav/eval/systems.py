@@ -38,6 +38,7 @@ from semnav.config.loader import with_overrides
 from semnav.config.schema import RootConfig
 from semnav.data.labels import CostGrid, grid_dijkstra
 from semnav.geometry import Pose2D
+from semnav.log import get_logger
 from semnav.sim.classes import ClassTable
 from semnav.sim.world import World
 
@@ -49,7 +50,7 @@ F64 = NDArray[np.float64]
 # obstacles it could only just clear, out to MAP_INFLATION_M. DWA cannot see holes, so the path's
 # clearance is all that keeps the robot out of them.
 MAP_INFLATION_M = 1.5  # inflation radius [m]
-MAP_INFLATION_COST = 2.0  # added node cost at the lethal radius (a class cost of 2)
+MAP_INFLATION_COST = 2.0  # node cost added at the lethal radius (a class cost of 2 at cost_weight 1)
 MAP_INFLATION_DECAY = 3.0  # cost scaling factor [1/m]
 _NO_SLOPE_FILTER = "collision.theta_max_deg=89.0"
 _GOAL_ONLY = 'selection.scorers=[{"name": "goal", "weight": 1.0}]'
@@ -175,9 +176,11 @@ def inflated_map_grid(
 ) -> CostGrid:
     """The map upper bound's costmap: `CostGrid` with a Nav2-like inflation layer.
 
-    lethal radius r_l = the square footprint's half-diagonal + the grid's half-diagonal; a cell at
-    distance d from the nearest strict cell gets node cost inf for d <= r_l, else its class cost
-    plus MAP_INFLATION_COST * exp(-MAP_INFLATION_DECAY * (d - r_l)) while d < MAP_INFLATION_M.
+    lethal radius r_l = the square footprint's half-diagonal (its circumscribed radius, where Nav2
+    marks only the inscribed one) + the grid's half-diagonal; a cell at distance d from the nearest
+    strict cell gets node cost inf for d <= r_l, else its node cost (1 + cost_weight x class cost)
+    plus MAP_INFLATION_COST * exp(-MAP_INFLATION_DECAY * (d - r_l)) while d < MAP_INFLATION_M. So
+    passages narrower than ~2 r_l (1.6 m) are closed to it.
     """
     lethal_m = math.sqrt(0.5) * (footprint_m + resolution_m)
     grid = CostGrid.from_world(world, table, resolution_m, lethal_m, cost_weight)
@@ -191,9 +194,9 @@ def inflated_map_grid(
 class MapSource:
     """One candidate: the optimal path to the goal on the ground-truth semantic map, N_w waypoints.
 
-    The cost-to-go from the goal is computed once (Dijkstra rooted at the goal on the reference
-    grid, `semnav.eval.routes.reference_grid`); each call follows the predecessor tree from the
-    robot's cell. The odometry frame starts at the start pose (`Simulator.odom_origin`); with the
+    The cost-to-go from the goal is computed once (Dijkstra rooted at the goal on the inflated
+    `labels.plan_resolution_m` grid, or, if the start cannot reach the goal there, on the reference
+    grid, with a warning); each call follows the predecessor tree from the robot's cell. The odometry frame starts at the start pose (`Simulator.odom_origin`); with the
     preset's odometry noise off, world = start o odom exactly (the map-based system localises on
     its map, as AMCL would).
     """
@@ -222,7 +225,13 @@ class MapSource:
             self.dist, self.pred = grid_dijkstra(self.grid.node_cost, (gi, gj), self.grid.resolution_m)
             si, sj = self.grid.to_cell(np.asarray(start[:2], np.float64))
             if np.isfinite(self.dist[si, sj]):
-                break  # else: fall back to the reference grid
+                break
+            if fine:  # start or goal inside the inflation, or no way through it
+                get_logger("eval").warning(
+                    "map-upper-bound: no path on the inflated grid; planning on the reference grid",
+                    start=[round(v, 2) for v in start[:2]],
+                    goal=[round(v, 2) for v in goal_xy],
+                )
 
     def path_from(self, xy: F64) -> F64:
         """(P, 2) world path from xy to the goal along the cost-to-go; the straight line if off-grid."""

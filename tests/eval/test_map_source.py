@@ -7,7 +7,13 @@ import math
 import numpy as np
 
 from semnav.config import load_config
-from semnav.eval.systems import MAP_INFLATION_M, MapSource, inflated_map_grid
+from semnav.eval.systems import (
+    MAP_INFLATION_COST,
+    MAP_INFLATION_DECAY,
+    MAP_INFLATION_M,
+    MapSource,
+    inflated_map_grid,
+)
 from semnav.sim.classes import ClassTable, SimClass
 from tests.runtime.scenes import flat_world, paint
 
@@ -20,8 +26,16 @@ def test_inflation_is_lethal_within_the_circumscribed_radius_and_decays_beyond()
     i, j = grid.to_cell(np.array([10.1, 10.1]))
     row = grid.node_cost[i, j:]  # east of the hole, one 0.2 m cell per step
     d = np.arange(row.size) * 0.2
-    lethal = math.sqrt(0.5) * (cfg.robot.footprint_m + 0.2)
+    lethal = 0.7778  # the 0.9 m footprint's half-diagonal plus the 0.2 m grid's: sqrt(0.5) * 1.1
+    assert cfg.robot.footprint_m == 0.9
     assert np.all(np.isinf(row[d <= lethal])) and np.all(np.isfinite(row[d > lethal]))
+    # Pinned beyond the row's 0.2 m steps: a diagonal cell at 0.72 m is lethal (half the footprint
+    # plus 0.2 m, or the half-diagonal alone, would leave it free), and the cell at 0.8 m costs
+    # pavement's 1 plus the decay from the lethal radius.
+    assert np.isinf(grid.node_cost[i + 2, j + 3])
+    assert math.isclose(
+        row[4], 1.0 + MAP_INFLATION_COST * math.exp(-MAP_INFLATION_DECAY * (0.8 - lethal)), rel_tol=1e-3
+    )
     soft = row[(d > lethal) & (d < MAP_INFLATION_M)]
     assert soft.size >= 3 and np.all(np.diff(soft) < 0) and soft[0] > 2.0  # decaying, above plain ground
     assert np.all(row[d >= MAP_INFLATION_M + 0.2] == 1.0)  # pavement's node cost, no inflation
