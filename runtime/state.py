@@ -155,7 +155,7 @@ class Observation:
 
     pose: Pose2D  # odom pose of the current base frame
     stamp: float  # monotonic time [s]
-    cloud_stack: CloudStack | NDArray[np.float32]  # or the (N_l, N_p, 4) array itself
+    cloud_stack: CloudStack  # NaVAE's LiDAR input, built when `clouds` is first read
     states: NDArray[np.float32]  # (S, 4) x, y, vx, vy in the current base frame, oldest first
     goal_odom: tuple[float, float] | None
     goal_polar: tuple[float, float] | None  # (rho [m], theta [rad]) in the robot frame
@@ -169,8 +169,7 @@ class Observation:
         Read only in the generator's worker (runtime.candidates). On Python 3.11 a cached_property
         holds one lock for all instances, so a second reader elsewhere (never the event loop)
         would wait for the first one's voxelising."""
-        cs = self.cloud_stack
-        return cs.in_frame(self.pose) if isinstance(cs, CloudStack) else cs
+        return self.cloud_stack.in_frame(self.pose)
 
 
 @dataclass(frozen=True)

@@ -37,6 +37,7 @@ from runtime.state import Observation
 from semnav.config.loader import with_overrides
 from semnav.config.schema import RootConfig
 from semnav.data.labels import CostGrid, grid_dijkstra
+from semnav.eval.routes import reference_grid
 from semnav.geometry import Pose2D
 from semnav.log import get_logger
 from semnav.sim.classes import ClassTable
@@ -182,13 +183,13 @@ def inflated_map_grid(
     plus MAP_INFLATION_COST * exp(-MAP_INFLATION_DECAY * (d - r_l)) while d < MAP_INFLATION_M. So
     passages narrower than ~2 r_l (1.6 m) are closed to it.
     """
-    lethal_m = math.sqrt(0.5) * (footprint_m + resolution_m)
-    grid = CostGrid.from_world(world, table, resolution_m, lethal_m, cost_weight)
+    grid = CostGrid.from_world(world, table, resolution_m, 0.0, cost_weight)  # strict cells inf
+    lethal_m = math.sqrt(0.5) * (footprint_m + grid.resolution_m)
     d = ndimage.distance_transform_edt(~grid.strict) * grid.resolution_m  # (H, W) [m]
     extra = np.where(
         d < MAP_INFLATION_M, MAP_INFLATION_COST * np.exp(-MAP_INFLATION_DECAY * (d - lethal_m)), 0.0
     )
-    return CostGrid(grid.resolution_m, grid.node_cost + extra, grid.strict)
+    return CostGrid(grid.resolution_m, np.where(d <= lethal_m, np.inf, grid.node_cost + extra), grid.strict)
 
 
 class MapSource:
@@ -196,9 +197,10 @@ class MapSource:
 
     The cost-to-go from the goal is computed once (Dijkstra rooted at the goal on the inflated
     `labels.plan_resolution_m` grid, or, if the start cannot reach the goal there, on the reference
-    grid, with a warning); each call follows the predecessor tree from the robot's cell. The odometry frame starts at the start pose (`Simulator.odom_origin`); with the
-    preset's odometry noise off, world = start o odom exactly (the map-based system localises on
-    its map, as AMCL would).
+    grid, `semnav.eval.routes.reference_grid`, with a warning); each call follows the predecessor
+    tree from the robot's cell. The odometry frame starts at the start pose
+    (`Simulator.odom_origin`); with the preset's odometry noise off, world = start o odom exactly
+    (the map-based system localises on its map, as AMCL would).
     """
 
     name = "map"
@@ -210,28 +212,27 @@ class MapSource:
         self.n = cfg.model.n_waypoints
         self.step_m = cfg.planner.cruise_speed_mps * cfg.model.waypoint_dt_s
         self.goal = np.asarray(goal_xy, np.float64)
-        # A finer grid than the reference's, inflated as Nav2's costmap is (`inflated_map_grid`), so
-        # the path it hands the local planner keeps the robot's body clear in any heading.
+        # A finer grid than the reference's, inflated Nav2-like (`inflated_map_grid`), so the path
+        # it hands the local planner keeps the robot's body clear in any heading.
         lab = cfg.labels
-        table = ClassTable(cfg.sim)
-        for res, fine in ((lab.plan_resolution_m, True), (lab.route_resolution_m, False)):
-            if fine:
-                self.grid: CostGrid = inflated_map_grid(
-                    world, table, res, cfg.robot.footprint_m, lab.cost_weight
-                )
-            else:  # fall back to the reference grid
-                self.grid = CostGrid.from_world(world, table, res, lab.inflation_m, lab.cost_weight)
-            gi, gj = self.grid.to_cell(self.goal)
-            self.dist, self.pred = grid_dijkstra(self.grid.node_cost, (gi, gj), self.grid.resolution_m)
-            si, sj = self.grid.to_cell(np.asarray(start[:2], np.float64))
-            if np.isfinite(self.dist[si, sj]):
-                break
-            if fine:  # start or goal inside the inflation, or no way through it
-                get_logger("eval").warning(
-                    "map-upper-bound: no path on the inflated grid; planning on the reference grid",
-                    start=[round(v, 2) for v in start[:2]],
-                    goal=[round(v, 2) for v in goal_xy],
-                )
+        fine = inflated_map_grid(
+            world, ClassTable(cfg.sim), lab.plan_resolution_m, cfg.robot.footprint_m, lab.cost_weight
+        )
+        if not self._plan_on(fine, start):  # start or goal inside the inflation, or no way through
+            get_logger("eval").warning(
+                "map-upper-bound: no path on the inflated grid; planning on the reference grid",
+                start=[round(v, 2) for v in start[:2]],
+                goal=[round(v, 2) for v in goal_xy],
+            )
+            self._plan_on(reference_grid(cfg, world), start)
+
+    def _plan_on(self, grid: CostGrid, start: tuple[float, float, float]) -> bool:
+        """Dijkstra from the goal on `grid`; whether the start can reach it there."""
+        self.grid = grid
+        gi, gj = grid.to_cell(self.goal)
+        self.dist, self.pred = grid_dijkstra(grid.node_cost, (gi, gj), grid.resolution_m)
+        si, sj = grid.to_cell(np.asarray(start[:2], np.float64))
+        return bool(np.isfinite(self.dist[si, sj]))
 
     def path_from(self, xy: F64) -> F64:
         """(P, 2) world path from xy to the goal along the cost-to-go; the straight line if off-grid."""

@@ -8,7 +8,7 @@ import numpy as np
 
 from runtime.candidates import make_source
 from runtime.clock import SimClock
-from runtime.state import Observation, make_board
+from runtime.state import CloudStack, Observation, VoxelSettings, make_board
 from runtime.tasks.generator import GeneratorTask
 from semnav.geometry import Pose2D
 from tests.runtime.helpers import fast_config
@@ -16,7 +16,7 @@ from tests.runtime.helpers import fast_config
 
 def _obs(x: float, goal_bearing_rad: float) -> Observation:
     return Observation(
-        Pose2D(x, 0.0, 0.0), 0.0, np.zeros((3, 1, 4), np.float32), np.zeros((10, 4), np.float32),
+        Pose2D(x, 0.0, 0.0), 0.0, CloudStack((), 3, VoxelSettings(0.15, 1, None)), np.zeros((10, 4), np.float32),
         (50.0, 0.0), (50.0, goal_bearing_rad), 3,
     )  # fmt: skip
 
