@@ -236,8 +236,10 @@ def _hits_kernel(p, length, n, margin, fx, fy, c, s, cell_m, keys, out):  # prag
                     key = (np.int64(math.floor(ox / cell_m)) << 32) + (
                         np.int64(math.floor(oy / cell_m)) & 0xFFFFFFFF
                     )
+                    # First key >= key; written out because numba's np.searchsorted on a scalar
+                    # made the bench's keep_out case slower (0.78 against 0.67 ms a call).
                     lo, hi = 0, keys.shape[0]
-                    while lo < hi:  # first key >= key
+                    while lo < hi:
                         mid = (lo + hi) >> 1
                         if keys[mid] < key:
                             lo = mid + 1
