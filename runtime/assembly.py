@@ -16,7 +16,7 @@ import numpy as np
 from drivers.base import CommandSink, OutputSink
 from drivers.rejections import InputCounters
 from runtime.candidates import CandidateSource
-from runtime.clock import Clock, WallClock
+from runtime.clock import Clock
 from runtime.state import CandidateSet, CostImage, PoseHistory, make_board
 from runtime.task import Task
 from runtime.tasks.control import ControlTask
@@ -102,9 +102,7 @@ class Runtime:
         self.segmenter = segmenter
         self.poses = PoseHistory(maxlen=max(10, int(2.0 * cfg.rates.inputs.odom.rate_hz)))  # 2 s
         self.observation = ObservationTask(cfg, self.board, seed=seed, poses=self.poses, frames=self.frames)
-        # The segmenter's own time is measured on the wall clock only (see SegmentationTask).
-        timer = clock.now if isinstance(clock, WallClock) else None
-        self.segmentation = SegmentationTask(cfg, self.board, segmenter, poses=self.poses, timer=timer)
+        self.segmentation = SegmentationTask(cfg, self.board, segmenter, poses=self.poses)
         self.generator = GeneratorTask(cfg, self.board, source, seed=seed)
         self.control = ControlTask(cfg, self.board, command_sink)
         tasks: list[Task] = [self.observation, self.segmentation, self.generator]

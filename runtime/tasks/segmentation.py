@@ -7,18 +7,15 @@ classes' pixels are put on the ground and remembered here (`semnav.selection.kee
 remembered cells travel with the cost image.
 
 A segmenter slower than f_clip (CLIPSeg on a small CPU) cannot keep the configured rate: the rate
-keeper then skips the missed deadlines rather than bursting, and this task's status says so:
-the configured rate, the segmenter's own time per frame and the highest rate it allows, and a
-warning once when that is below the configured rate.
+keeper (`runtime/ratekeeper.py`) then starts the next frame as soon as one is done, so the task runs
+as fast as the segmenter allows, and its status says so (the keeper's `rate_hz` configured,
+`achieved_hz`, `step_ms_p50`, `max_hz`, `keeps_rate`), with a warning when it falls behind. The
+keeper is the one record of the step's time: this task measures none of its own.
 """
 
 from __future__ import annotations
 
-from collections import deque
-from collections.abc import Callable
 from typing import Any
-
-import numpy as np
 
 from runtime.slots import SlotBoard
 from runtime.state import CostImage, PoseHistory
@@ -40,7 +37,6 @@ class SegmentationTask(Task):
         board: SlotBoard,
         segmenter: Segmenter,
         poses: PoseHistory | None = None,
-        timer: Callable[[], float] | None = None,
     ):
         super().__init__(rate_hz=cfg.rates.tasks.segmentation_hz, latency_s=cfg.latency.segmentation_s)
         self.poses = poses  # odometry by stamp: the image is projected from the pose it was taken at
@@ -51,12 +47,6 @@ class SegmentationTask(Task):
         self.keep_out_cells = 0
         self.keep_out_frames = 0
         self.backend = segmenter.backend_name
-        # The segmenter's own time [s], for the achieved-rate status: the runtime passes the wall
-        # clock's monotonic time when it runs on the wall clock. Under the simulated clock a task's
-        # time is its configured latency, and a wall-time figure would make runs differ (replay).
-        self._timer = timer
-        self._segment_s: deque[float] = deque(maxlen=20)  # the latest frames' segmenter times
-        self._warned_slow = False
         self.keep_out = KeepOutTracker(CameraModel.from_config(cfg.camera), cfg.selection)
         self.log.info("segmenter", backend=self.backend)
 
@@ -75,11 +65,7 @@ class SegmentationTask(Task):
         if inputs is None:
             return None
         rgb, gt, pose, seq = inputs
-        t0 = self._timer() if self._timer is not None else 0.0
         res = self.segmenter.segment(rgb, gt)
-        if self._timer is not None:
-            self._segment_s.append(self._timer() - t0)
-            self._warn_if_slow()
         cells = self.keep_out.update(res.probs, res.class_names, pose, now)
         return CostImage(res.cost_image, pose, now, res.backend_name, seq, cells)
 
@@ -92,36 +78,8 @@ class SegmentationTask(Task):
         # Stamp at publish time (the modelled/measured latency after capture).
         self.board["cost_image"].write(outputs)
 
-    def rate_status(self) -> dict[str, Any]:
-        """Configured rate against what the segmenter allows: its median time over the latest frames."""
-        out: dict[str, Any] = {"configured_hz": self.rate_hz}
-        if not self._segment_s:
-            return out
-        seg_s = float(np.median(self._segment_s))
-        max_hz = 1.0 / seg_s if seg_s > 0 else float("inf")
-        out.update(
-            segment_ms_p50=round(seg_s * 1e3, 1), max_hz=round(max_hz, 3), keeps_rate=max_hz >= self.rate_hz
-        )
-        return out
-
-    def _warn_if_slow(self) -> None:
-        """One warning once the segmenter's median time cannot keep the configured rate."""
-        if self._warned_slow or len(self._segment_s) < 3:
-            return
-        out = self.rate_status()
-        if not out["keeps_rate"]:
-            self._warned_slow = True
-            self.log.warning(
-                "segmenter slower than the configured rate; running as fast as it allows",
-                configured_hz=self.rate_hz,
-                max_hz=out["max_hz"],
-                segment_ms_p50=out["segment_ms_p50"],
-                backend=self.backend,
-            )
-
     def status(self) -> dict[str, Any]:
         return {
-            **self.rate_status(),
             "backend": self.backend,
             "frames": self.frames,
             "keep_out_cells": self.keep_out_cells,  # remembered after the latest frame

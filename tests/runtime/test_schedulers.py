@@ -168,8 +168,9 @@ def test_slow_heavy_task_skips_deadlines():
     sched = SimScheduler([model], clock=clock)
     sched.run(10.0)
     rk = sched.keepers["model"]
-    # Starts at 0, 2, 4, 6 and 8 (busy in between, never a burst); the one started at 8 is still
-    # in flight at t = 10, so 4 steps completed, each skipping the 4 deadlines it overran.
+    # Starts at 0, 2, 4, 6 and 8 (each at once after the one before, never a burst); the one started
+    # at 8 is still in flight at t = 10, so 4 steps completed, each dropping 4 of the 5 deadlines it
+    # overran (the step that starts at once stands for the fifth).
     assert rk.steps == 4
     assert rk.overruns == 4 and rk.skipped == 16
     assert board["out"].seq == 4
@@ -223,9 +224,9 @@ def test_realtime_scheduler_runs_the_same_tasks():
     assert [n for t, n in journal if t == "stop"] == ["planner", "seg"]
 
 
-def test_realtime_overrun_skips_deadlines_under_virtual_time():
-    """A step that takes 2.5 periods (virtual time advanced inside it) skips the deadlines it
-    overran instead of bursting to catch up: the next step starts on the next free grid point."""
+def test_realtime_overrun_starts_the_next_step_at_once_under_virtual_time():
+    """A step that takes 2.5 periods (virtual time advanced inside it) is followed by the next step
+    at once, on a grid re-anchored there; the deadlines it overran are dropped, not run in a burst."""
     journal = []
 
     class Overrun(Counter):
@@ -240,9 +241,36 @@ def test_realtime_overrun_skips_deadlines_under_virtual_time():
     sched.loop_hooks.append(lambda: clock.drive(sched, 0.2))
     asyncio.run(sched.run())
     times = [t for t, n in journal if n == "planner" and t != "stop"]
-    assert times[:4] == [0.0, 0.02, 0.08, 0.1]  # 0.04 and 0.06 were missed, not run late
+    assert times[:5] == pytest.approx([0.0, 0.02, 0.07, 0.09, 0.11])  # 0.04 dropped, none run late
     rk = sched.keepers["planner"]
-    assert rk.overruns == 1 and rk.skipped == 2
+    assert rk.overruns == 1 and rk.skipped == 1
+
+
+@pytest.mark.parametrize("scheduler", ["simulated", "realtime"])
+def test_a_task_of_1_2_periods_achieves_1_over_1_2_of_its_rate(scheduler):
+    """The segmenter case: 480 ms a frame at 2.5 Hz (400 ms) runs at 2.08 Hz, not at 1.25 Hz (every
+    other boundary); the status says so next to the configured rate."""
+    if scheduler == "simulated":
+        board = SlotBoard(SimClock())
+        board.add("inp")
+        board.add("out")
+        sched = SimScheduler([SlowModel(board, rate_hz=2.5, latency_s=0.48)], clock=board.clock)
+        sched.run(24.0)
+    else:
+
+        class Busy(Task):  # each step takes 480 ms of virtual time
+            def step(self, now):
+                clock.t += 0.48
+
+        clock = VirtualClock()
+        sched = RealtimeScheduler([Busy("model", 2.5)], clock=clock, handle_signals=False)
+        sched.loop_hooks.append(lambda: clock.drive(sched, 24.0))
+        asyncio.run(sched.run())
+    st = sched.status()["model"]
+    assert 49 <= st["steps"] <= 50  # 24 s / 0.48 s; every other boundary would give 30
+    assert st["rate_hz"] == 2.5 and st["achieved_hz"] == pytest.approx(2.5 / 1.2, rel=1e-3)
+    assert st["max_hz"] == pytest.approx(2.5 / 1.2, rel=1e-3) and st["keeps_rate"] is False
+    assert st["overruns"] == st["steps"] and st["late_steps"] == 0
 
 
 def test_realtime_run_freezes_what_existed_before_it_and_gives_it_back():
