@@ -189,6 +189,8 @@ segmentation:                 # Sec. III-B.2: I_c = C[argmax_i S_i] (Eq. vlm_cos
     # whose logits differ from torch fp32 by at most max_rel_logit_diff of their range is kept
     max_rel_logit_diff: 0.05
     select_calls: 2           # timed calls per path at start-up
+    path_cache: true          # keep the ONNX export and the choice on disk; a later start reuses them
+    path_cache_dir: null      # null: $XDG_CACHE_HOME/semnav/clipseg, else ~/.cache/semnav/clipseg
     device: auto              # auto: cuda when available
     threads: 2                # torch intra-op threads
     channels_last: true       # memory format of the convolutions

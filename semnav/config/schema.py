@@ -509,6 +509,10 @@ class ClipSegConfig(Section):
     precision: Literal["auto", "fp32", "bf16", "fp16", "int8"] = "auto"
     max_rel_logit_diff: float = Field(0.05, gt=0.0, le=1.0)  # agreement guard of a path (of the range)
     select_calls: int = Field(2, ge=1, le=50)  # timed calls per path at start-up
+    # The ONNX export and the start-up choice kept on disk (semnav.perception.clipseg_cache), keyed
+    # by the weights, model config, input size, candidates, prompts, CPU and package versions.
+    path_cache: bool = True
+    path_cache_dir: str | None = None  # None: $XDG_CACHE_HOME/semnav/clipseg, else ~/.cache/semnav/clipseg
     device: Literal["auto", "cpu", "cuda"] = "auto"
     threads: int = Field(2, ge=1)  # torch intra-op threads
     channels_last: bool = True  # memory format of the convolutions

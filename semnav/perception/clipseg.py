@@ -634,14 +634,19 @@ def engine_for_config(
     prompts: Sequence[str],
     *,
     keep_all: bool = False,
+    model_label: str | None = None,
 ) -> Selection:
     """The engine of the path `cfg.backend` x `cfg.precision` names, chosen at start-up when either
     is "auto" (`clipseg_paths.select_path`: timed on `cfg.select_calls` calls, logits guarded by
     `cfg.max_rel_logit_diff`). `model` is an fp32 CLIPSegForImageSegmentation, used by the engine.
 
+    With `cfg.path_cache` the ONNX export and the choice are kept in `cfg.path_cache_dir`
+    (`clipseg_cache`): a later start with the same weights, config, CPU and packages reuses them.
+
     On CUDA, and for fp16, only torch runs (the precision rule of `select_dtype`). A path named
     exactly that cannot run here (its library missing) is an error, not a silent fallback.
     """
+    from semnav.perception.clipseg_cache import PathCache
     from semnav.perception.clipseg_paths import (
         PathUnavailable,
         Selection,
@@ -668,23 +673,29 @@ def engine_for_config(
                 f"got device {device}, precision {cfg.precision}"
             )
         engine = ClipSegEngine(model, tokenizer, precision=cfg.precision, **kw)
-        return Selection(engine, [Trial(engine.path_name)], measured=False, cpu=cpu)
+        return Selection(engine, [Trial(engine.path_name)], measured=False, cpu=cpu, source="configured")
     base = ClipSegEngine(model, tokenizer, precision="fp32", **kw)
     names = candidate_paths(cfg.backend, cfg.precision, "cpu")
     if not names:
         raise ValueError(
             f"segmentation.clipseg: no path is backend {cfg.backend} with precision {cfg.precision}"
         )
+    cache = PathCache(cfg.path_cache_dir) if cfg.path_cache else None
+    t0 = time.perf_counter()
     if len(names) == 1:
         try:
-            engine = build_path(names[0], base, cpu=cpu)
+            engine = build_path(names[0], base, cpu=cpu, cache=cache)
         except PathUnavailable as exc:
             raise ValueError(
                 f"segmentation.clipseg (backend {cfg.backend}, precision {cfg.precision}): {exc}"
             ) from exc
-        return Selection(engine, [Trial(engine.path_name)], measured=False, cpu=cpu)
+        sel = Selection(engine, [Trial(engine.path_name)], measured=False, cpu=cpu, source="configured")
+        if cache is not None and not names[0].startswith("torch"):
+            sel.export_from_cache = cache.stats.exports == 0 and cache.stats.quantisations == 0
+        sel.seconds = time.perf_counter() - t0
+        return sel
     try:
-        return select_path(
+        sel = select_path(
             base,
             names,
             prompts,
@@ -692,10 +703,14 @@ def engine_for_config(
             max_rel_logit_diff=cfg.max_rel_logit_diff,
             keep_all=keep_all,
             cpu=cpu,
+            cache=cache,
+            model_label=model_label,
         )
     except RuntimeError as exc:  # none of the allowed paths runs here (bf16 on an AVX2 CPU, say)
         _log().warning("no allowed CLIPSeg path runs here; using torch-fp32", reason=str(exc))
-        return Selection(base, [Trial(base.path_name)], measured=False, cpu=cpu)
+        sel = Selection(base, [Trial(base.path_name)], measured=False, cpu=cpu, source="fallback")
+    sel.seconds = time.perf_counter() - t0
+    return sel
 
 
 #: Prompts of the start-up timing when the caller has none (the paper's classes).
@@ -719,7 +734,9 @@ def load_clipseg_engine(
     torch.set_num_threads(cfg.threads)  # the text encoder runs here, at start-up
     model = CLIPSegForImageSegmentation.from_pretrained(str(d), local_files_only=True)
     tokenizer = AutoTokenizer.from_pretrained(str(d), local_files_only=True)
-    sel = engine_for_config(model, tokenizer, cfg, Preprocessor.from_model_dir(d, cfg.input_size_px), prompts)
+    pre = Preprocessor.from_model_dir(d, cfg.input_size_px)
+    label = cfg.model if Path(cfg.model).expanduser().resolve() == d.resolve() else f"{cfg.model} ({d})"
+    sel = engine_for_config(model, tokenizer, cfg, pre, prompts, model_label=label)
     return sel.engine, d, sel
 
 
@@ -735,7 +752,10 @@ def load_clipseg_segmenter(cfg: SegmentationConfig) -> ClipSegSegmenter:
         model=cfg.clipseg.model,
         path=str(d),
         inference_path=engine.path_name,
-        chosen="measured at start-up" if sel.measured else "configured",
+        chosen=sel.source,
+        choice_s=None if sel.seconds is None else round(sel.seconds, 1),
+        cache=sel.cache_file,
+        onnx_export_from_cache=sel.export_from_cache,
         trials=[t.describe() for t in sel.trials],
         cpu=sel.cpu.describe(),
         device=str(engine.device),

@@ -27,8 +27,11 @@ hits all alike, and checked against the torch fp32 path on that frame (itself eq
 transformers' standard call, tested). The fastest path whose largest logit difference is within
 `max_rel_logit_diff` of the reference's logit range wins, and the choice is logged with every
 path's time. Measuring rather than ruling by CPU flags: which of torch, onnxruntime and OpenVINO is
-fastest depends on the CPU, the library versions and the load, and no flag predicts it; the cost is
-paid once at start-up (tens of seconds on a 2-core CPU, mostly the ONNX export).
+fastest depends on the CPU, the library versions and the load, and no flag predicts it. The cost
+(minutes on a 2-core CPU, mostly the ONNX export) is paid once: the export and the choice are kept
+on disk (`clipseg_cache`, keyed by the weights, model config, input size, candidates, prompts, CPU
+and package versions), and a later start builds only the stored path from the stored graph and
+checks its logits against torch fp32 once.
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ if TYPE_CHECKING:
     import torch
 
     from semnav.perception.clipseg import ClipSegEngine
+    from semnav.perception.clipseg_cache import PathCache
 
 #: Every path, fastest-first guess on no particular CPU (the order only breaks exact ties).
 PATHS = (
@@ -194,19 +198,58 @@ class _Core:
         self.module = Core().eval()
 
 
+def _export_onnx(engine: ClipSegEngine, path: Path) -> None:
+    """torch.onnx.export of the engine's vision + decoder graph to `path` (with its .data file)."""
+    import torch
+
+    h, w = engine.preprocess.size_hw
+    px = torch.zeros(1, 3, h, w)
+    cond = torch.zeros(2, int(engine.model.config.projection_dim))
+    n_prompts = torch.export.Dim("n_prompts", min=1, max=1024)
+    with warnings.catch_warnings(), _quiet("torch.onnx"), torch.no_grad():
+        # the exporter's own deprecation notices (pytree internals) are not ours to fix
+        warnings.simplefilter("ignore", FutureWarning)
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.onnx.export(
+            _Core(engine).module,
+            (px, cond),
+            str(path),
+            input_names=["pixel_values", "cond"],
+            output_names=["logits"],
+            dynamic_shapes=({}, {0: n_prompts}),
+            dynamo=True,
+            verbose=False,
+        )
+
+
+def _quantise_onnx(src: Path, dst: Path) -> None:
+    """The fp32 graph with int8 MatMul/Gemm weights and per-call activation quantisation."""
+    from onnxruntime.quantization import QuantType, quantize_dynamic
+
+    with _quiet("root"):  # its advice to run its pre-processing: measured no faster here
+        quantize_dynamic(
+            str(src), str(dst), weight_type=QuantType.QInt8, op_types_to_quantize=["MatMul", "Gemm"]
+        )
+
+
 class Exported:
-    """One ONNX export of an fp32 engine, and its int8 quantisation, in a private temporary folder.
+    """One ONNX export of an fp32 engine, and its int8 quantisation.
 
-    A context manager: onnxruntime and OpenVINO read the files when a path is built, so the folder
-    is removed once the paths are built (`close`)."""
+    With a `cache` (`clipseg_cache.PathCache`) both are read from it when its entry checks out, and
+    written to it when made here; without one (or when it cannot be written) they live in a private
+    temporary folder. A context manager: onnxruntime and OpenVINO read the files when a path is
+    built, so the temporary folder is removed once the paths are built (`close`)."""
 
-    def __init__(self, engine: ClipSegEngine):
+    def __init__(self, engine: ClipSegEngine, cache: PathCache | None = None):
         if engine.path_name != "torch-fp32":
             raise ValueError(f"the ONNX export starts from the torch-fp32 engine, got {engine.path_name}")
         self.engine = engine
+        self.cache = cache
         self._dir = tempfile.TemporaryDirectory(prefix="semnav-clipseg-")
         self._fp32: Path | None = None
         self._int8: Path | None = None
+        self._key: dict[str, Any] | None = None
+        self.from_cache: dict[str, bool] = {}  # artifact ("fp32", "int8") -> read from the cache
         self._lock = threading.Lock()
 
     def close(self) -> None:
@@ -218,50 +261,58 @@ class Exported:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def _cache_key(self) -> dict[str, Any] | None:
+        if self.cache is not None and self._key is None:
+            self._key = self.cache.export_key(self.engine)
+        return self._key
+
+    def _made(self, artifact: str, made: list[Path], main: str) -> Path:
+        """Hand what was just made to the cache; the cached file, or the temporary one."""
+        key = self._cache_key()
+        self.from_cache[artifact] = False
+        if self.cache is None or key is None:
+            return made[0].parent / main
+        return self.cache.store_artifact(key, artifact, made, main) or made[0].parent / main
+
     def fp32(self) -> Path:
         """The fp32 graph: inputs pixel_values (1, 3, S, S), cond (P, D); output logits (P, S, S)."""
-        import torch
-
         with self._lock:
             if self._fp32 is None:
-                path = Path(self._dir.name) / "clipseg.onnx"
-                h, w = self.engine.preprocess.size_hw
-                px = torch.zeros(1, 3, h, w)
-                cond = torch.zeros(2, int(self.engine.model.config.projection_dim))
-                n_prompts = torch.export.Dim("n_prompts", min=1, max=1024)
-                with warnings.catch_warnings(), _quiet("torch.onnx"), torch.no_grad():
-                    # the exporter's own deprecation notices (pytree internals) are not ours to fix
-                    warnings.simplefilter("ignore", FutureWarning)
-                    warnings.simplefilter("ignore", DeprecationWarning)
-                    torch.onnx.export(
-                        _Core(self.engine).module,
-                        (px, cond),
-                        str(path),
-                        input_names=["pixel_values", "cond"],
-                        output_names=["logits"],
-                        dynamic_shapes=({}, {0: n_prompts}),
-                        dynamo=True,
-                        verbose=False,
-                    )
-                self._fp32 = path
+                key = self._cache_key()
+                cached = self.cache.artifact(key, "fp32", "clipseg.onnx") if self.cache and key else None
+                if cached is not None:
+                    self.from_cache["fp32"] = True
+                    self._fp32 = cached
+                else:
+                    out = Path(self._dir.name) / "fp32"
+                    out.mkdir()
+                    t0 = time.perf_counter()
+                    _export_onnx(self.engine, out / "clipseg.onnx")
+                    if self.cache is not None:
+                        self.cache.stats.exports += 1
+                    _log().info("clipseg exported to ONNX", seconds=round(time.perf_counter() - t0, 1))
+                    self._fp32 = self._made("fp32", sorted(out.iterdir()), "clipseg.onnx")
             return self._fp32
 
     def int8(self) -> Path:
         """The fp32 graph with int8 MatMul/Gemm weights and per-call activation quantisation."""
-        from onnxruntime.quantization import QuantType, quantize_dynamic
-
-        src = self.fp32()
+        with self._lock:
+            key = self._cache_key()
+            if self._int8 is None and self.cache is not None and key is not None:
+                self._int8 = self.cache.artifact(key, "int8", "clipseg_int8.onnx")
+                if self._int8 is not None:
+                    self.from_cache["int8"] = True
+            if self._int8 is not None:
+                return self._int8
+        src = self.fp32()  # outside the lock: fp32() takes it
         with self._lock:
             if self._int8 is None:
-                path = Path(self._dir.name) / "clipseg_int8.onnx"
-                with _quiet("root"):  # its advice to run its pre-processing: measured no faster here
-                    quantize_dynamic(
-                        str(src),
-                        str(path),
-                        weight_type=QuantType.QInt8,
-                        op_types_to_quantize=["MatMul", "Gemm"],
-                    )
-                self._int8 = path
+                out = Path(self._dir.name) / "int8"
+                out.mkdir()
+                _quantise_onnx(src, out / "clipseg_int8.onnx")
+                if self.cache is not None:
+                    self.cache.stats.quantisations += 1
+                self._int8 = self._made("int8", sorted(out.iterdir()), "clipseg_int8.onnx")
             return self._int8
 
 
@@ -334,12 +385,17 @@ class OpenVinoRunner:
 
 
 def build_path(
-    name: str, base: ClipSegEngine, exported: Exported | None = None, cpu: CpuInfo | None = None
+    name: str,
+    base: ClipSegEngine,
+    exported: Exported | None = None,
+    cpu: CpuInfo | None = None,
+    cache: PathCache | None = None,
 ) -> ClipSegEngine:
     """An engine that runs path `name`, from `base`, a torch-fp32 engine (left unchanged).
 
     torch paths get their own copy of the model; exported paths share `base`'s model for the text
-    tower and preprocessing and run the vision + decoder graph through their library.
+    tower and preprocessing and run the vision + decoder graph through their library (the export
+    read from / written to `cache` when `exported` is not given).
 
     Raises:
         PathUnavailable: the path cannot run on this machine (with the reason).
@@ -362,7 +418,7 @@ def build_path(
             threads=base.threads,
         )
     if exported is None:
-        with Exported(base) as own:
+        with Exported(base, cache) as own:
             return build_path(name, base, own, cpu)
     onnx_path = exported.int8() if precision == "int8" else exported.fp32()
     runner: Callable[..., Any]
@@ -465,16 +521,77 @@ class Selection:
     measured: bool  # False when the config named exactly one path
     cpu: CpuInfo
     engines: dict[str, ClipSegEngine] = field(default_factory=dict)  # every built path (bench only)
+    #: Where the choice came from: "measured" (now), "cache" (a stored choice, checked against torch
+    #: fp32 once), "only" (one allowed path runs here), "configured" (one path named) or "fallback"
+    #: (no allowed path ran).
+    source: str = "measured"
+    cache_file: str | None = None  # the cache entry read or written; None: no cache
+    measured_at: str | None = None  # when the choice was measured (UTC, ISO 8601)
+    export_from_cache: bool | None = None  # the ONNX graph came from the cache; None: no export used
+    seconds: float | None = None  # what the choice took at this start-up [s] (weights already loaded)
 
     @property
     def chosen(self) -> str:
         return self.engine.path_name
 
+    @property
+    def from_cache(self) -> bool:
+        return self.source == "cache"
+
     def describe(self) -> str:
-        how = "fastest within tolerance, measured at start-up" if self.measured else "configured"
-        lines = [f"path: {self.chosen} ({how})", f"cpu: {self.cpu.describe()}"]
+        how = {
+            "measured": "fastest within tolerance, measured at start-up",
+            "cache": f"fastest within tolerance, measured {self.measured_at}, from the cache",
+            "configured": "configured",
+            "only": "the only allowed path that runs here",
+            "fallback": "no allowed path runs here: the torch fp32 floor",
+        }.get(self.source, self.source)
+        took = "" if self.seconds is None else f"; {self.seconds:.1f} s at this start-up"
+        lines = [f"path: {self.chosen} ({how}{took})", f"cpu: {self.cpu.describe()}"]
+        if self.cache_file is not None:
+            stored = "read from" if self.from_cache else "stored in"
+            lines.append(f"cache: choice {stored} {self.cache_file}")
+        if self.export_from_cache is not None:
+            lines.append(f"onnx export: {'from the cache' if self.export_from_cache else 'made now'}")
         lines += [f"  {t.describe()}" for t in self.trials]
         return "\n".join(lines)
+
+    def record(self, model: str | None = None) -> dict[str, Any]:
+        """The JSON the cache stores: the choice and every trial's figures."""
+        return {
+            "chosen": self.chosen,
+            "model": model,
+            "measured_at": self.measured_at,
+            "cpu": self.cpu.describe(),
+            "trials": [
+                {
+                    "name": t.name,
+                    "reason": t.reason,
+                    "build_s": None if t.build_s != t.build_s else round(t.build_s, 3),
+                    "ms": [round(v, 3) for v in t.ms],
+                    "agreement": None
+                    if t.agreement is None
+                    else [t.agreement.max_abs_diff, t.agreement.ref_range, t.agreement.argmax],
+                }
+                for t in self.trials
+            ],
+        }
+
+
+def _trials_from_record(record: dict[str, Any]) -> list[Trial]:
+    out = []
+    for r in record["trials"]:
+        a = r.get("agreement")
+        out.append(
+            Trial(
+                str(r["name"]),
+                reason=r.get("reason"),
+                build_s=float("nan") if r.get("build_s") is None else float(r["build_s"]),
+                ms=[float(v) for v in r.get("ms", [])],
+                agreement=None if a is None else LogitAgreement(float(a[0]), float(a[1]), float(a[2])),
+            )
+        )
+    return out
 
 
 def select_path(
@@ -486,15 +603,25 @@ def select_path(
     max_rel_logit_diff: float = 0.05,
     keep_all: bool = False,
     cpu: CpuInfo | None = None,
+    cache: PathCache | None = None,
+    model_label: str | None = None,
 ) -> Selection:
     """Build every candidate path, time each on `calls` calls (round-robin), keep the fastest whose
     logits are within `max_rel_logit_diff` of the torch fp32 path's range.
+
+    With a `cache` (`clipseg_cache.PathCache`), a choice stored under the same key (weights, model
+    config, input size, candidates, prompts, CPU, threads, package versions) is reused: only its
+    path is built (from the cached ONNX file) and its logits checked against torch fp32 once; a
+    choice that no longer builds or agrees is dropped and measured again. The ONNX export is
+    cached on its own key, so a new choice (another CPU, say) reuses the export.
 
     Args:
         base: the torch-fp32 engine (the reference; also the fallback, always valid).
         candidates: path names (see `candidate_paths`); unavailable ones are skipped with the reason.
         prompts: the prompt strings to condition on (the configured classes).
-        keep_all: keep every built engine in `Selection.engines` (the bench times each).
+        keep_all: keep every built engine in `Selection.engines` (the bench times each; the stored
+            choice is then neither read nor written, the export cache still is).
+        model_label: the model's name, written beside a stored choice (for `semnav models info`).
     Raises:
         RuntimeError: no candidate could run within tolerance (the message lists every trial).
     """
@@ -505,10 +632,28 @@ def select_path(
     cpu = cpu or cpu_info()
     px = base.preprocess(selection_frame())  # (1, 3, S, S)
     cond = base.embed_prompts(tuple(prompts))  # (P, D)
-    ref = base.logits(px, cond)  # (P, S, S)
+    ref: torch.Tensor | None = None  # torch fp32's logits (P, S, S): the reference of every path
+    key = None
+    if cache is not None and not keep_all:
+        key = cache.selection_key(base, candidates, prompts, calls, max_rel_logit_diff, cpu)
+        if (record := cache.load_selection(key)) is not None:
+            import torch
+
+            stored_ref = cache.load_reference(record)
+            ref = torch.from_numpy(stored_ref) if stored_ref is not None else base.logits(px, cond)
+            sel = _cached_choice(record, base, cpu, cache, px, cond, ref, max_rel_logit_diff)
+            if sel is not None:
+                if stored_ref is None:  # an entry without its reference (removed as corrupt): write it
+                    body = {k: v for k, v in record.items() if k not in ("file", "key", "reference")}
+                    cache.store_selection(key, body, reference=ref.float().cpu().numpy())
+                return sel
+            cache.forget_selection(key, "its path no longer builds or agrees with torch fp32")
+            ref = None  # measured again against a reference computed now
+    if ref is None:
+        ref = base.logits(px, cond)
     trials: list[Trial] = []
     engines: dict[str, ClipSegEngine] = {}
-    with Exported(base) as exported:  # exported on the first path that needs it, removed after
+    with Exported(base, cache) as exported:  # exported (or read) on the first path needing it
         for name in candidates:
             trial = Trial(name, reason=unavailable_reason(name, cpu))
             trials.append(trial)
@@ -516,6 +661,7 @@ def select_path(
                 engines[name] = eng
                 if trial.agreement is not None and not trial.agreement.rel <= max_rel_logit_diff:
                     trial.reason = f"logits differ by {trial.agreement.rel:.1%} of the range (> {max_rel_logit_diff:.1%})"
+        export_from_cache = all(exported.from_cache.values()) if exported.from_cache else None
     by_name = {t.name: t for t in trials}
     timed = engines if len(engines) > 1 else {}  # one path: nothing to choose, nothing to time
     for _ in range(calls if timed else 0):
@@ -526,10 +672,58 @@ def select_path(
     valid = [t for t in trials if t.agreement is not None and t.reason is None]
     if not valid:
         raise RuntimeError("no CLIPSeg path could run: " + "; ".join(t.describe() for t in trials))
-    sel = Selection(engines[fastest(valid).name], trials, measured=bool(timed), cpu=cpu)
+    sel = Selection(
+        engines[fastest(valid).name],
+        trials,
+        measured=bool(timed),
+        cpu=cpu,
+        source="measured" if timed else "only",
+        measured_at=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        export_from_cache=export_from_cache,
+    )
     if keep_all:
         sel.engines = engines
+    if cache is not None and key is not None:
+        stored = cache.store_selection(key, sel.record(model_label), reference=ref.float().cpu().numpy())
+        sel.cache_file = None if stored is None else str(stored)
     return sel
+
+
+def _cached_choice(
+    record: dict[str, Any],
+    base: ClipSegEngine,
+    cpu: CpuInfo,
+    cache: PathCache,
+    px: torch.Tensor,
+    cond: torch.Tensor,
+    ref: torch.Tensor,
+    max_rel_logit_diff: float,
+) -> Selection | None:
+    """The stored choice's engine, built and checked against torch fp32 on the selection frame;
+    None when it does not build or agree (a corrupt file the manifest did not catch, say)."""
+    name = record["chosen"]
+    trial = Trial(name, reason=unavailable_reason(name, cpu) if name in PATHS else "unknown path")
+    if trial.reason is not None:
+        return None
+    with Exported(base, cache) as exported:
+        eng = _try_build(trial, base, exported, cpu, px, cond, ref)
+        export_from_cache = all(exported.from_cache.values()) if exported.from_cache else None
+    if eng is None or trial.agreement is None or not trial.agreement.rel <= max_rel_logit_diff:
+        return None
+    try:
+        trials = _trials_from_record(record)
+    except (KeyError, TypeError, ValueError):
+        trials = [trial]
+    return Selection(
+        eng,
+        trials,
+        measured=True,
+        cpu=cpu,
+        source="cache",
+        cache_file=record.get("file"),
+        measured_at=record.get("measured_at"),
+        export_from_cache=export_from_cache,
+    )
 
 
 def fastest(trials: Sequence[Trial]) -> Trial:

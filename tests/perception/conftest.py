@@ -25,6 +25,14 @@ def _one_thread() -> Iterator[None]:
     torch.set_num_threads(n)
 
 
+@pytest.fixture(autouse=True)
+def _private_path_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """The CLIPSeg path cache's default folder in a private temporary place, never the user's."""
+    xdg = tmp_path_factory.mktemp("xdg-cache")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(xdg))
+    return xdg / "semnav" / "clipseg"
+
+
 @pytest.fixture(scope="session")
 def tiny_pair() -> tuple[Any, Any]:
     """(fp32 tiny CLIPSeg, tokenizer); copy the model before converting it."""
