@@ -135,6 +135,7 @@ def measure(ctx: BenchContext, geometry: str = "rd64-refined") -> dict[str, Any]
     from transformers.models.vit.image_processing_pil_vit import ViTImageProcessorPil
 
     from semnav.perception.clipseg import ClipSegEngine, ClipSegSegmenter, fast_vs_standard
+    from semnav.perception.clipseg_cache import PathCache
     from semnav.perception.clipseg_paths import candidate_paths, fastest, select_path
     from semnav.selection.costmap import cost_image
 
@@ -157,6 +158,9 @@ def measure(ctx: BenchContext, geometry: str = "rd64-refined") -> dict[str, Any]
     ref.to(base.device)
     # Every path the config allows (beyond the start-up shortlist), each kept so that each is timed
     # on the whole frame below; the runtime's own choice is made among its candidates after that.
+    # The ONNX export is read from / written to the runtime's path cache (the choice is not: here
+    # every path is measured).
+    cache = PathCache(cc.path_cache_dir) if cc.path_cache else None
     t0 = time.perf_counter()
     sel = select_path(
         base,
@@ -165,8 +169,10 @@ def measure(ctx: BenchContext, geometry: str = "rd64-refined") -> dict[str, Any]
         calls=cc.select_calls,
         max_rel_logit_diff=cc.max_rel_logit_diff,
         keep_all=True,
+        cache=cache,
     )
     select_s = time.perf_counter() - t0
+    runtime_choice = _runtime_choice(ctx, cache, base, ref, sel.cpu)
     segs = {
         n: ClipSegSegmenter(e, BENCH_CLASSES, template, cc.output_size_px, label)
         for n, e in sel.engines.items()
@@ -255,6 +261,11 @@ def measure(ctx: BenchContext, geometry: str = "rd64-refined") -> dict[str, Any]
         "chosen_path": chosen_name,
         "startup_candidates": [n for n in sel.engines if n in runtime_names],
         "startup_select_s": round(select_s, 1),
+        "path_cache": "off" if cache is None else str(cache.root),
+        "onnx_export": {None: "not used", True: "from the path cache", False: "made now"}[
+            sel.export_from_cache
+        ],
+        "runtime_choice": runtime_choice,
         "ms_by_path": {n: round(statistics.median(v), 1) for n, v in path_ms.items()},
         **paths,
         "argmax_agreement": round(chosen.mean, 4),
@@ -268,6 +279,32 @@ def measure(ctx: BenchContext, geometry: str = "rd64-refined") -> dict[str, Any]
         "model_params_m": round(n_params / 1e6, 1),
         "split_ms": split,
     }
+
+
+def _runtime_choice(ctx: BenchContext, cache: Any, base: Any, model: Any, cpu: Any) -> str:
+    """What `semnav run` would start with here: the choice stored in the path cache for the
+    runtime's own key (its classes, candidates, threads), or that it would be measured."""
+    import types
+
+    from semnav.perception.clipseg_paths import candidate_paths
+
+    if cache is None:
+        return "measured at every start (segmentation.clipseg.path_cache: false)"
+    cc, seg = ctx.cfg.segmentation.clipseg, ctx.cfg.segmentation
+    like = types.SimpleNamespace(
+        model=model,
+        preprocess=base.preprocess,
+        channels_last=cc.channels_last,
+        threads=cc.threads,
+        device=base.device,
+    )
+    names = candidate_paths(cc.backend, cc.precision, base.device.type)
+    prompts = [seg.prompt_template.format(c.name) for c in seg.classes]
+    key = cache.selection_key(like, names, prompts, cc.select_calls, cc.max_rel_logit_diff, cpu)
+    record = cache.peek_selection(key)
+    if record is None:
+        return "not in the path cache: the next start measures it"
+    return f"{record.get('chosen')} (from the path cache, measured {record.get('measured_at')})"
 
 
 CASES = [

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -157,6 +158,24 @@ def _print_paths(cc: Any) -> None:
         print(f"    {name:18s} {state}{'' if name in allowed else ' (not allowed by the config)'}")
     if cc.backend == "auto" or cc.precision == "auto":
         print("  choice: the fastest allowed path within tolerance, timed at start-up (--select runs it)")
+    _print_cache(cc)
+
+
+def _print_cache(cc: Any) -> None:
+    """The path cache's folder and the choices stored there (which one applies: --select)."""
+    from semnav.perception.clipseg_cache import PathCache
+
+    if not cc.path_cache:
+        print("  path cache: off (segmentation.clipseg.path_cache: false): every start exports and measures")
+        return
+    cache = PathCache(cc.path_cache_dir)
+    entries = cache.entries()
+    print(f"  path cache: {cache.root} ({len(entries)} stored choice{'' if len(entries) == 1 else 's'})")
+    for e in entries:
+        if e.get("chosen") is None:
+            print(f"    {Path(e['file']).name}: unreadable (rebuilt when its key is next used)")
+        else:
+            print(f"    {e['chosen']} for {e.get('model')}, measured {e.get('measured_at')}")
 
 
 def _select(args: argparse.Namespace, model: str, cache_dir: str | None) -> int:
@@ -166,6 +185,8 @@ def _select(args: argparse.Namespace, model: str, cache_dir: str | None) -> int:
     seg_cfg = config_from_args(args).segmentation
     cc = seg_cfg.clipseg.model_copy(update={"model": model, "cache_dir": cache_dir})
     prompts = [seg_cfg.prompt_template.format(c.name) for c in seg_cfg.classes]
+    t0 = time.perf_counter()
     _, _, sel = load_clipseg_engine(cc, prompts)
     print("  " + sel.describe().replace("\n", "\n  "))
+    print(f"  weights loaded and path chosen in {time.perf_counter() - t0:.1f} s")
     return 0

@@ -105,3 +105,26 @@ def test_fetch_reports_a_failed_download(
         "could not download CIDAS/clipseg-rd64-refined: OSError: network is unreachable"
         in capsys.readouterr().err
     )
+
+
+def test_info_select_says_whether_the_choice_came_from_the_path_cache(
+    tiny_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["models", "info", "--model", str(tiny_dir), "--select"]
+    for s in ("backend=torch", "input_size_px=64", "threads=1", f"path_cache_dir={tmp_path}"):
+        args += ["--set", f"segmentation.clipseg.{s}"]
+    assert main(args) == 0
+    first = capsys.readouterr().out
+    assert f"path cache: {tmp_path} (0 stored choices)" in first
+    assert "measured at start-up" in first and f"cache: choice stored in {tmp_path}/selection-" in first
+    assert main(args) == 0
+    second = capsys.readouterr().out
+    chosen = first.split("path: ", 1)[1].split()[0]
+    assert f"path cache: {tmp_path} (1 stored choice)" in second and f"    {chosen} for {tiny_dir}" in second
+    assert (
+        f"path: {chosen} (fastest within tolerance, measured 20" in second
+        and "from the cache; " in second
+        and " s at this start-up)" in second
+    )
+    assert f"cache: choice read from {tmp_path}/selection-" in second
+    assert "cpu: " in second and "avx2 " in second
