@@ -5,6 +5,8 @@ from __future__ import annotations
 from semnav.bench import BenchContext, all_cases
 from semnav.bench.cases_clipseg import measure, peak_rss_delta_mb, synthetic_frame
 from semnav.config import load_config
+from semnav.perception.clipseg import Preprocessor, engine_for_config
+from semnav.perception.random_clipseg import build_random_clipseg, tiny_config
 
 
 def test_registered() -> None:
@@ -14,6 +16,11 @@ def test_registered() -> None:
 def test_measure_reports_speed_memory_and_agreement() -> None:
     # torch paths only, to keep it short: the exported paths are tested in test_clipseg_paths.py
     cfg = load_config(None, ["segmentation.clipseg.backend=torch"])
+    # what `semnav run` would have stored: its choice for this config (the tiny model, 64 px)
+    seg = cfg.segmentation
+    model, tok = build_random_clipseg(tiny_config(), seed=0)
+    prompts = [seg.prompt_template.format(c.name) for c in seg.classes]
+    stored = engine_for_config(model, tok, seg.clipseg, Preprocessor((64, 64)), prompts)
     out = measure(BenchContext(cfg=cfg, threads=1, quick=True), geometry="tiny")
     assert out["ms"] > 0 and out["baseline_ms"] > 0 and "fp32" in out["baseline"]
     assert "random weights" in out["notes"]
@@ -31,6 +38,9 @@ def test_measure_reports_speed_memory_and_agreement() -> None:
     assert all(k.removeprefix("path ") not in by_path for k in skipped)
     assert out["peak_mem_mb"] >= 0 and out["baseline_peak_mem_mb"] >= 0
     assert {"preprocess_ms", "model_ms", "costmap_ms"} <= set(out["split_ms"])
+    # where the path came from: torch paths need no export; nothing stored for the runtime's key yet
+    assert out["onnx_export"] == "not used" and out["path_cache"].endswith("semnav/clipseg")
+    assert out["runtime_choice"] == f"{stored.chosen} (from the path cache, measured {stored.measured_at})"
 
 
 def test_peak_memory_sees_a_numpy_allocation() -> None:
