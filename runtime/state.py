@@ -22,6 +22,7 @@ from semnav.config.schema import RootConfig
 from semnav.control.obstacles import ObstacleMap
 from semnav.data.voxel import voxelise
 from semnav.geometry import Pose2D, planar_to_matrix4, transform_points3
+from semnav.selection.collision import FootprintMap, footprint_max_map
 from semnav.selection.elevation import ElevationMap
 from semnav.selection.keepout import KeepOutCells
 
@@ -179,6 +180,16 @@ class ElevationState:
     pose: Pose2D
     stamp: float
     seen_s: NDArray[np.float32] | None = None  # (n_x, n_y) when each height was seen; -inf never
+    # `footprint_max_map` of `map`, with its hole map, computed once by the observation task
+    # (None: hand-made; `footprint_of` computes it)
+    footprint: FootprintMap | None = None
+
+
+def footprint_of(elev: ElevationState, footprint_m: float) -> FootprintMap:
+    """The footprint map of `elev` (Eq. filtro-col's z_i): the observation task's, else computed."""
+    if elev.footprint is not None:
+        return elev.footprint
+    return footprint_max_map(elev.map, footprint_m)
 
 
 @dataclass(frozen=True)

@@ -18,13 +18,13 @@ import numpy as np
 
 from runtime.candidates import CandidateSource
 from runtime.slots import SlotBoard
-from runtime.state import CandidateSet, CostImage, ElevationState, Observation, RecoveryRequest
+from runtime.state import CandidateSet, CostImage, ElevationState, Observation, RecoveryRequest, footprint_of
 from runtime.task import Task
 from runtime.tasks.control import degraded_reason
 from semnav.camera import CameraModel
 from semnav.config.schema import RootConfig, SelectionConfig
 from semnav.geometry import Pose2D
-from semnav.selection.collision import FootprintMap, collision_filter, footprint_max_map, infeasible_summary
+from semnav.selection.collision import FootprintMap, collision_filter, infeasible_summary
 from semnav.selection.costmap import flat_cost_image
 from semnav.selection.detour import selection_now
 from semnav.selection.keepout import KeepOutCells
@@ -118,7 +118,7 @@ class GeneratorTask(Task):
             sel = geometric_only(sel)
         trajs_b, gen_ok = self.source(obs, seed)  # (K, T, 2) in obs.pose base frame
         trajs_odom = obs.pose.to_odom(trajs_b)
-        fmap = footprint_max_map(elev.map, cfg.robot.footprint_m)
+        fmap = footprint_of(elev, cfg.robot.footprint_m)
         col = collision_filter(elev.pose.to_base(trajs_odom), fmap, cfg.collision)
         feasible = col.feasible & gen_ok
         why = None

@@ -9,7 +9,10 @@ them (NaVAE's LiDAR input, Sec. III-A.1; runtime.state.CloudStack). The elevatio
 from the full newest scan; the cells it leaves unknown (the LiDAR's near blind ring) keep the
 heights earlier scans saw there for `elevation.fill_s` (semnav.selection.elevation.carry_forward),
 and the local planner's obstacle cells it cannot see stay for `elevation.memory_s`
-(semnav.control.obstacles.remember_obstacles). The state history samples odometry every
+(semnav.control.obstacles.obstacle_map_from_elevation: the step test, the faces in the blind ring,
+the hole cells of `collision.unknown.mode: holes`, the remembered cells). The footprint map (and
+its hole map) is computed here once per scan and travels in the `ElevationState` to the
+generator and the cost re-evaluation. The state history samples odometry every
 `model.history_dt_s`. The goal comes from a pose in the odometry frame or a GPS goal (local ENU
 around the current fix, turned into the odometry frame by the frame's heading against ENU that
 semnav.gps_heading estimates from the fixes as the robot drives: wheel odometry's heading drifts).
@@ -35,7 +38,7 @@ from runtime.state import (
 )
 from runtime.task import Task
 from semnav.config.schema import RootConfig
-from semnav.control.obstacles import obstacle_map_from_heights, remember_obstacles
+from semnav.control.obstacles import obstacle_map_from_elevation
 from semnav.frames import TransformTable
 from semnav.geometry import (
     EARTH_RADIUS_M,
@@ -48,6 +51,7 @@ from semnav.geometry import (
 from semnav.gps_heading import GpsHeading
 from semnav.lidar_intake import IntakeReport, IntakeSettings, ground_warning, lidar_intake
 from semnav.messages import GpsFix, GpsGoal, Odometry, PointCloud
+from semnav.selection.collision import footprint_max_map
 from semnav.selection.detour import DetourGuard
 from semnav.selection.elevation import build_elevation_map, carry_forward, scan_seen_s
 
@@ -207,11 +211,15 @@ class ObservationTask(Task):
                 emap, seen = carry_forward(
                     emap, seen, prev.map, prev.seen_s, (rel.x_m, rel.y_m, rel.yaw_rad), now, ecfg.fill_s
                 )
-            x0, y0 = emap.origin_m
-            omap = obstacle_map_from_heights(emap.height_m, x0, y0, emap.resolution_m, pose)
+            # One footprint map (and hole map) per scan, for the collision filter's tasks and the
+            # local planner's obstacle map alike.
+            fmap = footprint_max_map(emap, self.cfg.robot.footprint_m)
+            holes = fmap.hole_cells if self.cfg.collision.unknown.mode == "holes" else None
             prev_om = prev.obstacles if prev is not None else None
-            omap = remember_obstacles(omap, scan_h, prev_om, now, ecfg.memory_s)
-            elev = ElevationState(emap, omap, pose, now, seen)
+            omap = obstacle_map_from_elevation(
+                emap, scan_h, pose, prev_om, now, ecfg.memory_s, self.cfg.collision.face_min_m, holes
+            )
+            elev = ElevationState(emap, omap, pose, now, seen, fmap)
         return obs, elev
 
     def _states(self, pose: Pose2D, history: list[tuple[float, Pose2D, float]]) -> np.ndarray:

@@ -12,13 +12,13 @@ from typing import Any
 import numpy as np
 
 from runtime.slots import SlotBoard
-from runtime.state import CandidateSet, CostImage, ElevationState, Observation
+from runtime.state import CandidateSet, CostImage, ElevationState, Observation, footprint_of
 from runtime.task import Task
 from runtime.tasks.control import degraded_reason
 from runtime.tasks.generator import recost_plan
 from semnav.camera import CameraModel
 from semnav.config.schema import RootConfig
-from semnav.selection.collision import collision_filter, footprint_max_map
+from semnav.selection.collision import collision_filter
 from semnav.selection.detour import selection_now
 from semnav.selection.scoring import score_candidates, select
 from semnav.selection.switching import decide
@@ -58,7 +58,7 @@ class ReevaluationTask(Task):
         cimg, plan, cands, elev, goal_odom, plan_in, sel = inputs
         cimg: CostImage
         elev: ElevationState | None
-        fmap = footprint_max_map(elev.map, self.cfg.robot.footprint_m) if elev is not None else None
+        fmap = footprint_of(elev, self.cfg.robot.footprint_m) if elev is not None else None
         current = recost_plan(
             plan, cimg.pose, self.camera, cimg.cost, goal_odom, elev, fmap, self.cfg, cimg.keep_out, sel
         )

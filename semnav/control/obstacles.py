@@ -1,9 +1,13 @@
 """The local planner's obstacle map, derived from the LiDAR elevation map.
 
 A cell is an obstacle where the height changes by more than `step_m` across a 3x3 neighbourhood
-(a wall, a trunk, a curb, the edge of a hole). Unknown cells are not obstacles here: the collision
-filter's unknown policy already shaped the plan, and the local planner only keeps clear of what it
-sees. `clearance_m` is the distance from each cell to the nearest obstacle cell.
+(a wall, a trunk, a curb, the edge of a hole). Unknown cells are not obstacles here, except the
+cells of the holes the collision filter found (`collision.unknown.mode: holes`, the same
+`FootprintMap.hole_cells`, so one detector feeds both). Inside the LiDAR's blind ring, where no
+ground is seen beside an obstacle, a vertical face higher than `step_m` is one too
+(`blind_ring_faces`). `obstacle_map_from_elevation` is the runtime's one way to build the map,
+with the cells remembered from earlier scans (`remember_obstacles`). `clearance_m` is the distance
+from each cell to the nearest obstacle cell.
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -18,6 +23,9 @@ from numpy.typing import NDArray
 
 from semnav.geometry import Pose2D
 from semnav.jit import njit, warms
+
+if TYPE_CHECKING:
+    from semnav.selection.elevation import ElevationMap
 
 #: Height change across a 3x3 neighbourhood that makes an obstacle cell [m].
 STEP_M = 0.25
@@ -150,6 +158,61 @@ def obstacle_map_from_heights(
     step32 = np.result_type(np.float32, step_m) == np.float32
     _step_kernel(h, float(step_m), step32, obstacle, top)
     return ObstacleMap(obstacle, x_min_m, y_min_m, resolution_m, pose, top_m=top)  # clearance on first use
+
+
+def blind_ring_faces(emap: ElevationMap, face_min_m: float, step_m: float = STEP_M) -> NDArray[np.bool_]:
+    """(n_x, n_y) cells inside the LiDAR's blind ring that hold a vertical face standing higher than
+    `step_m` above the base frame's ground plane (z = 0): obstacles with no known ground beside them.
+
+    Within the blind ring the lowest beam meets no level ground, so the 3x3 step test, which needs
+    a known neighbour lower than the obstacle, cannot fire at a thin wall first seen there (the
+    robot once crept into one, docs/EVAL.md). Any return there stands above the lowest beam; one
+    whose cell spans more than `face_min_m` of height (returns stacked within 0.1 m: a face, as the
+    collision filter's face rule) and tops out above `step_m` is a wall, a trunk, a hedge's side. A
+    gentle mound's returns spread along the ground instead (a few cm per cell) and stay free.
+    Empty where the map kept no lowest returns or knows no blind ring.
+    """
+    out = np.zeros(emap.shape, np.bool_)
+    span = emap.span_m
+    if span is None or emap.blind_m <= 0:
+        return out
+    n_x, n_y = emap.shape
+    x = emap.origin_m[0] + (np.arange(n_x) + 0.5) * emap.resolution_m - emap.sensor_xy_m[0]  # (n_x,)
+    y = emap.origin_m[1] + (np.arange(n_y) + 0.5) * emap.resolution_m - emap.sensor_xy_m[1]  # (n_y,)
+    inside = x[:, None] ** 2 + y[None, :] ** 2 < emap.blind_m**2  # (n_x, n_y)
+    with np.errstate(invalid="ignore"):  # NaN: unknown, no face
+        return inside & (span > face_min_m) & (emap.height_m > step_m)
+
+
+def obstacle_map_from_elevation(
+    emap: ElevationMap,
+    scan_height_m: NDArray[np.floating],
+    pose: Pose2D,
+    old: ObstacleMap | None,
+    now: float,
+    memory_s: float,
+    face_min_m: float,
+    hole_cells: NDArray[np.bool_] | None = None,
+    step_m: float = STEP_M,
+) -> ObstacleMap:
+    """The runtime's obstacle map of one scan: the 3x3 step test on `emap` (the newest scan, its
+    blind ring filled from earlier ones), the faces in the blind ring (`blind_ring_faces`), the
+    hole cells the collision filter found (`FootprintMap.hole_cells`, unknown.mode holes; None:
+    none), then the cells remembered from `old` (`remember_obstacles`).
+
+    A hole cell's top is unknown (NaN): where a later scan returns from it, it is free, as a hedge
+    seen at ground level.
+    """
+    x0, y0 = emap.origin_m
+    om = obstacle_map_from_heights(emap.height_m, x0, y0, emap.resolution_m, pose, step_m)
+    extra = blind_ring_faces(emap, face_min_m, step_m) & ~om.obstacle
+    if extra.any():
+        om.obstacle[extra] = True
+        if om.top_m is not None:
+            om.top_m[extra] = emap.height_m[extra]
+    if hole_cells is not None:
+        om.obstacle[hole_cells] = True  # their tops stay NaN (none known)
+    return remember_obstacles(om, scan_height_m, old, now, memory_s, step_m)
 
 
 @njit

@@ -102,6 +102,20 @@ class FootprintMap:
                 hole |= (low < -DROP_M) & (self.z_max_m - low > DROP_M)
         return hole
 
+    @cached_property
+    def hole_cells(self) -> NDArray[np.bool_] | None:
+        """(n_x, n_y) the map cells of the holes `hole` found: the cells its hole footprints cover
+        that hold no return or one far below the ground plane (a ditch's floor), for the local
+        planner's obstacle map (which tests the robot's centre against a clearance, not a
+        footprint). None where `hole` is None."""
+        hole = self.hole
+        if hole is None or self.source is None:
+            return None
+        kernel = np.ones((self.kernel_cells, self.kernel_cells), np.uint8)
+        covered = cv2.dilate(hole.view(np.uint8), kernel).astype(np.bool_)
+        with np.errstate(invalid="ignore"):
+            return covered & ~(self.source.height_m > -DROP_M)  # NaN (no return) counts
+
 
 def footprint_max_map(emap: ElevationMap, footprint_m: float) -> FootprintMap:
     """z_i of Eq. (filtro-col) for every cell: max elevation in the d_foot square centred there.
