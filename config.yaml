@@ -123,7 +123,10 @@ collision:
   face_min_m: 0.1             # a cell whose returns span more than this holds a vertical face [m]
   blind_ring_level: true      # unknown cells in the LiDAR's blind ring are level ground (its lowest beam's reach)
   unknown:
-    mode: free                # free | blocked | blocked_beyond | blocked_near | holes (LiDAR-only drops)
+    # free | blocked | blocked_beyond | blocked_near | holes (LiDAR-only drops; also the local
+    # planner's obstacle cells). Not the default yet: sem-navae on the 5 default routes x 1 gave
+    # SR 1.00 with free, 0.80 with holes (a hole collision on route 4; docs/EVAL.md)
+    mode: free
     range_m: 12.0
     near_m: [3.0, 7.0]
 

@@ -385,7 +385,8 @@ class UnknownPolicy(Section):
     """What an unknown elevation cell means to the collision filter."""
 
     # holes: unknown footprints block where the LiDAR must have seen level ground and no known
-    # obstacle shadows them (semnav.selection.collision.hole_map: a hole or ditch)
+    # obstacle shadows them (semnav.selection.collision.hole_map: a hole or ditch), and the same
+    # hole cells are obstacles of the local planner's map (semnav.control.obstacles)
     mode: Literal["free", "blocked", "blocked_beyond", "blocked_near", "holes"] = "free"
     range_m: float = Field(12.0, gt=0)  # for blocked_beyond: unknown cells farther than this block
     # for blocked_near: unknown footprints at near_m[0] < r <= near_m[1] from the robot block. There
