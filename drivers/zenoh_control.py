@@ -11,7 +11,7 @@ A set that passes validation gets an ok reply `{"ok": true, ...}`; a refused one
 reply (`Query.reply_err`) with `{"ok": false, "errors": [one line per reason]}`, and the running
 state stays as it was (RELIABILITY #14). Keys get the namespace prefix like every other key.
 
-Threading: the zenoh callback only hands the query to a small pool of reply threads (or, over
+Threading: the zenoh callback (called on zenoh's thread, `direct_callback`) only hands the query to a small pool of reply threads (or, over
 `max_in_flight` queries, refuses it at once). On a reply thread, `status_fn` / `get_*_fn` are called
 directly (they must be thread-safe: return a snapshot), while a set is parsed and validated there,
 then run ON THE EVENT LOOP with `asyncio.run_coroutine_threadsafe`; the reply thread waits at most
@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from drivers.zenoh_session import key
+from drivers.zenoh_session import direct_callback, key
 from semnav.config.schema import ZenohConfig
 from semnav.log import get_logger
 from semnav.messages import GoalPose, GpsGoal, MessageError, validate_goal, validate_gps_goal
@@ -198,7 +198,9 @@ class ZenohControl:
         self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=2, thread_name_prefix="semnav-control")
         handlers = {"status": self._handle_status, "prompts": self._handle_prompts, "goal": self._handle_goal}
         self._queryables = [
-            session.declare_queryable(self.keys[name], self._callback(name, fn), complete=True)
+            session.declare_queryable(
+                self.keys[name], direct_callback(self._callback(name, fn)), complete=True
+            )
             for name, fn in handlers.items()
         ]
         self._token = session.liveliness().declare_token(self.keys["alive"])

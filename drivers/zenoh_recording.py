@@ -2,7 +2,7 @@
 
 It declares its own subscribers next to the sensor source's (a session's subscribers also receive
 that session's own puts, so `cmd_vel`, the plan and the cost image are recorded as sent). The
-callback copies the payload and queues it with `Recorder.write`, which never blocks (a full queue
+callback runs on zenoh's thread (`direct_callback`: no zenoh-python queue in between), copies the payload and queues it with `Recorder.write`, which never blocks (a full queue
 drops and counts); the bytes are written exactly as received, CDR as on the wire, under the ROS 2
 topic of the key (`ouster/points` -> `/ouster/points`). The keys and their types are the published
 rows of the one topic table (`drivers.topics.recorded_keys`): every input on both camera
@@ -16,6 +16,7 @@ from functools import partial
 from typing import Any
 
 from drivers.topics import recorded_keys
+from drivers.zenoh_session import direct_callback
 from semnav.config.schema import ZenohConfig
 from semnav.log import get_logger
 
@@ -27,7 +28,8 @@ class RecordingTap:
         self.errors = 0
         self._log = get_logger("drivers.zenoh_recording")
         self._subs = [
-            session.declare_subscriber(k, partial(self._on_sample, k, t)) for k, t in self.keys.items()
+            session.declare_subscriber(k, direct_callback(partial(self._on_sample, k, t)))
+            for k, t in self.keys.items()
         ]
 
     def _on_sample(self, topic: str, ros_type: str, sample: Any) -> None:

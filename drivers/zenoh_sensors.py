@@ -27,7 +27,7 @@ from drivers import topics as topic_table
 from drivers.base import Deliver, SensorSource
 from drivers.rejections import InputCounters
 from drivers.topics import DEFAULT_LIMITS, DecodeLimits
-from drivers.zenoh_session import sample_schema
+from drivers.zenoh_session import direct_callback, sample_schema
 from semnav.config.schema import ZenohConfig
 from semnav.log import get_logger
 from semnav.messages import MessageError
@@ -85,7 +85,9 @@ class ZenohSensorSource(SensorSource):
             self._thread = threading.Thread(target=self._decode_worker, name="semnav-decode", daemon=True)
             self._thread.start()
         for name, t in self._streams.items():
-            self._subscribers.append(self._session.declare_subscriber(t.key, partial(self._on_sample, name)))
+            self._subscribers.append(
+                self._session.declare_subscriber(t.key, direct_callback(partial(self._on_sample, name)))
+            )
         self._log.info("subscribed", inputs=self.keys)
 
     def close(self) -> None:

@@ -9,7 +9,7 @@ open_session(...) as session:` or `close()` in `finally`): an open session makes
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -130,6 +130,20 @@ def sample_schema(sample: Any) -> str | None:
     if mime.startswith(_TEXT_ENCODINGS):
         return text
     return (schema.strip() or None) if sep else None
+
+
+def direct_callback(fn: Callable[[Any], Any]) -> zenoh.handlers.Callback:
+    """`fn` as a zenoh handler that zenoh calls on its own thread, as each sample (or query) arrives.
+
+    zenoh-python runs a plain Python callable "indirectly" by default: every sample goes into an
+    unbounded channel and a Python thread of zenoh-python's calls `fn` from there. While the GIL is
+    busy (the planner, the decoder), that channel grows by every sample that arrives: a 3 s flood of
+    3.1 MB LiDAR clouds left hundreds of them queued, resident memory grew by 100-500 MB and odometry
+    waited behind the clouds (issue 21). Called directly, nothing is queued in between: our callbacks
+    are O(1) (copy, hand to a latest-value slot), the link waits for them instead, and what a
+    flooding publisher cannot send is dropped by its own congestion control (RELIABILITY #8).
+    """
+    return zenoh.handlers.Callback(fn, indirect=False)
 
 
 def cdr_encoding(typename: str) -> zenoh.Encoding:

@@ -301,3 +301,46 @@ def test_a_17_mb_cloud_is_counted_as_oversize_not_lost_in_the_transport(session_
         "max_payload_bytes": cfg.max_payload_bytes,
         "transport_max_message_bytes": cfg.transport_max_message_bytes,
     }
+
+
+def test_samples_are_handled_on_zenohs_thread_and_never_queued_behind_a_stall(session_pair):
+    """zenoh-python calls a plain Python callable from its own Python thread through an unbounded
+    channel: while that thread waits (the GIL busy, a slow consumer) every arriving sample is
+    queued there, which grew `semnav run` by hundreds of MB under LiDAR floods (issue 21). The
+    source's handler runs on zenoh's thread instead: a stalled handler holds the link, and a
+    flooding publisher's congestion control drops what cannot be sent, so nothing piles up."""
+    a, b, _ = session_pair
+    loop = asyncio.new_event_loop()
+    src = ZenohSensorSource(a, ZenohConfig(), inputs=["lidar"], decode_in_thread=False)
+    threads: list[threading.Thread] = []
+    release = threading.Event()
+    on_sample = src._on_sample
+
+    def stalled(name, sample):  # the first call waits, as a handler would behind a busy GIL
+        threads.append(threading.current_thread())
+        if len(threads) == 1:
+            release.wait(5.0)
+        on_sample(name, sample)
+
+    src._on_sample = stalled  # type: ignore[method-assign]
+    n_msgs = 100
+    payload = rc.encode_pointcloud2(PointCloud(np.zeros((65536, 4), np.float32), 0.0))  # 1 MiB
+    try:
+        src.start(loop, lambda n, m: None)
+        pub = loop.run_until_complete(_matched(b, src.keys["lidar"]))  # congestion control: drop
+        pub.put(payload)
+        assert loop.run_until_complete(_wait_for(lambda: len(threads) >= 1)), threads
+        for _ in range(n_msgs):
+            pub.put(payload)
+        time.sleep(0.5)
+        release.set()
+        time.sleep(1.0)
+    finally:
+        src.close()
+        loop.close()
+    # Handled after the stall: what the link and the publisher's queue held, not every sample.
+    print(f"{len(threads) - 1} of {n_msgs} handled after the stall")
+    assert len(threads) - 1 < n_msgs // 3, f"{len(threads) - 1} of {n_msgs} samples were queued"  # old: 65
+    names = {t.name for t in threads}
+    assert not any(isinstance(t, threading.Thread) and "pyo3" in t.name for t in threads), names
+    assert all(isinstance(t, threading._DummyThread) for t in threads), names  # zenoh's own (Rust) thread
