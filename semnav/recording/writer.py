@@ -5,7 +5,8 @@ callback calls. It only appends to a bounded queue and returns: the bytes are wr
 writer thread. The alternative, writing synchronously in small chunks, would put zstd compression and
 file writes of LiDAR clouds and camera frames (about 1 MB each, 10 Hz) on the event loop that also
 runs the 50 Hz planner (RELIABILITY #4). A full queue drops the new message and counts it, it never
-blocks the caller and never grows memory (RELIABILITY #8).
+blocks the caller and never grows memory (RELIABILITY #8): `queue_max_bytes` bounds the messages
+queued and those the writer thread has taken but not yet written, together.
 
 Durability (RELIABILITY #12). The writer thread finishes the open chunk (mcap's `Writer.flush`)
 once its oldest message was handed to `write` `chunk_max_s` ago, or when it outgrows
@@ -342,12 +343,19 @@ class Recorder:
                         if timeout is not None and timeout <= 0:
                             break
                         self._cond.wait(timeout)
-                    batch = list(self._queue)
-                    self._queue.clear()
-                    self._queue_bytes = 0
+                    batch, self._queue = self._queue, deque()
                     closing = self._closing
-                for item in batch:
-                    self._write_item(item)
+                # The batch's bytes stay counted in `_queue_bytes` until each message is written:
+                # zeroing the count when the batch was taken let a flood queue another
+                # `queue_max_bytes` while the writer held the first, twice the bound (issue 21).
+                while batch:
+                    item = batch.popleft()
+                    try:
+                        self._write_item(item)
+                    finally:
+                        with self._cond:
+                            self._queue_bytes -= len(item.data)
+                    del item
                 if self._file is not None and self._flush_due():
                     self._file.writer.flush()
                     self._file.stream.flush()  # the finished chunk to the kernel, not a user buffer

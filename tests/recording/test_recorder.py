@@ -271,3 +271,34 @@ def test_candidate_sets_record_with_their_definition_and_decode_without_semnav(t
         msg = any_reader.deserialize(raw, conn.msgtype)
     assert conn.msgtype == "semnav_msgs/msg/CandidateSet" and msg.selected == 2
     np.testing.assert_array_equal(np.asarray(msg.feasible), feasible)
+
+
+def test_the_queue_bound_covers_the_batch_the_writer_holds(tmp_path: Path, monkeypatch) -> None:
+    """While the writer thread writes one batch, a flood may only fill what is left of
+    `queue_max_bytes`: the bytes it holds count until written (they were zeroed when it took the
+    batch, so twice the bound was held under LiDAR floods, issue 21)."""
+    import threading
+
+    rec = Recorder(tmp_path, queue_max_bytes=4000, chunk_size_bytes=1 << 20)
+    gate, busy = threading.Event(), threading.Event()
+    write_item = rec._write_item
+
+    def slow(item):  # the disk (or zstd) is slow: the first message holds the writer
+        busy.set()
+        gate.wait(5.0)
+        write_item(item)
+
+    monkeypatch.setattr(rec, "_write_item", slow)
+    rec.start()
+    try:
+        payload = cdr_string("x" * 990)  # ~1000 bytes
+        assert rec.write("/big", "std_msgs/msg/String", payload, T0_NS)
+        assert busy.wait(5.0)  # the writer took it and is stuck writing it
+        accepted = sum(rec.write("/big", "std_msgs/msg/String", payload, T0_NS + i) for i in range(1, 10))
+        held = rec.status()["queued_bytes"]
+    finally:
+        gate.set()
+        rec.close()
+    assert accepted == 3, f"{accepted} more accepted while the writer held one (old code: 4)"
+    assert held <= 4000
+    assert rec.dropped_full["/big"] == 6
