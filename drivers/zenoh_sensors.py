@@ -2,8 +2,9 @@
 
 Data path (RELIABILITY #6, #7, #8):
 
-    zenoh thread          copy the payload to bytes (or mark it oversize), store it as the input's
-                          latest pending payload, notify; O(1), never blocks, never calls zenoh
+    zenoh thread          count and drop an oversize payload, else copy it to bytes and store it
+                          as the input's latest pending payload, notify; O(1), never blocks, never
+                          calls zenoh (zenoh calls it directly: `direct_callback`)
     decoder thread        take all pending payloads, decode + validate each (ros_codec), count
                           rejections by reason, store results as the latest outbox entries, and
                           schedule ONE flush on the loop with `loop.call_soon_threadsafe`
@@ -127,10 +128,13 @@ class ZenohSensorSource(SensorSource):
         try:
             size = len(sample.payload)
             if size > self._max_bytes:
-                item = MessageError("oversize", f"{size} bytes over the {self._max_bytes}-byte limit")
-            else:
-                item = sample.payload.to_bytes()
-                schema = sample_schema(sample)
+                # Counted here and dropped: it is not copied, and it does not supersede the valid
+                # payload that may be pending (a stream of oversize samples starved the input).
+                err = MessageError("oversize", f"{size} bytes over the {self._max_bytes}-byte limit")
+                self.counters.rejected(name, err)
+                return
+            item = sample.payload.to_bytes()
+            schema = sample_schema(sample)
         except Exception as exc:  # a sample we cannot even read
             item = MessageError("transport", f"unreadable sample: {exc}")
         with self._cond:

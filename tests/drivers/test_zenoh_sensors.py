@@ -344,3 +344,25 @@ def test_samples_are_handled_on_zenohs_thread_and_never_queued_behind_a_stall(se
     names = {t.name for t in threads}
     assert not any(isinstance(t, threading.Thread) and "pyo3" in t.name for t in threads), names
     assert all(isinstance(t, threading._DummyThread) for t in threads), names  # zenoh's own (Rust) thread
+
+
+def test_an_oversize_sample_is_counted_at_once_and_never_supersedes_a_pending_one(fake_session):
+    """RELIABILITY #7: an oversize sample is refused in the transport callback. It used to take the
+    input's pending place (as an error), so the valid cloud before it was lost as "superseded"."""
+    cfg = ZenohConfig(max_payload_bytes=100_000, transport_max_message_bytes=100_000)
+    loop = asyncio.new_event_loop()
+    got: list[object] = []
+    src = ZenohSensorSource(fake_session, cfg, inputs=["lidar"], decode_in_thread=False)
+    try:
+        src.start(loop, lambda n, m: got.append(m))
+        key_ = src.keys["lidar"]
+        fake_session.put(key_, rc.encode_pointcloud2(PointCloud(np.ones((100, 4), np.float32), 1.0)))
+        fake_session.put(key_, bytes(200_000))  # oversize, while the valid one waits for the loop
+        assert src.stats()["rejected"] == {"lidar": {"oversize": 1}}  # counted in the callback
+        loop.run_until_complete(asyncio.sleep(0.01))
+        stats = src.stats()
+    finally:
+        src.close()
+        loop.close()
+    assert [c.stamp_s for c in got] == [1.0]
+    assert stats["received"] == {"lidar": 1} and stats.get("superseded", {}) == {}
