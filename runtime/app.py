@@ -133,8 +133,13 @@ class RuntimeApp:
     def build(self) -> RuntimeApp:
         """Load the segmenter and the candidate source (raises with a clear message if missing),
         and compile the numba kernels (semnav.jit) so that the first planning cycle runs at speed."""
+        from runtime.malloc import MMAP_THRESHOLD_BYTES, bound_large_allocations
         from semnav.jit import warm_up
 
+        if bound_large_allocations():  # RELIABILITY #8: large buffers go back to the system
+            self.log.info(
+                "malloc: buffers from 1 MiB up are mapped apart", threshold_bytes=MMAP_THRESHOLD_BYTES
+            )
         warm_up()
         if self.segmenter is None:
             self.segmenter = build_segmenter(self.cfg.segmentation, self.cfg.sim)
