@@ -220,6 +220,7 @@ class RuntimeApp:
                 queue_max_bytes=rc.queue_max_bytes,
                 prefix=self.record_path.stem,
                 file_name=self.record_path.name,
+                max_lag_s=rc.chunk_max_s,  # RELIABILITY #12: never seconds behind under floods
             )
         else:
             if Path(rc.directory).is_dir():
@@ -228,7 +229,7 @@ class RuntimeApp:
                         self._log_salvage(report, kept=report.source)
                 except Exception as exc:  # salvage never keeps the runtime from starting
                     self.log.error("salvage of earlier recordings failed", error=repr(exc))
-            self.recorder = Recorder.from_config(rc, clock)
+            self.recorder = Recorder.from_config(rc, clock, max_lag_s=rc.chunk_max_s)
         self.recorder.start()
         self.tap = RecordingTap(self.session, self.cfg.zenoh, self.recorder)
 

@@ -6,7 +6,10 @@ writer thread. The alternative, writing synchronously in small chunks, would put
 file writes of LiDAR clouds and camera frames (about 1 MB each, 10 Hz) on the event loop that also
 runs the 50 Hz planner (RELIABILITY #4). A full queue drops the new message and counts it, it never
 blocks the caller and never grows memory (RELIABILITY #8): `queue_max_bytes` bounds the messages
-queued and those the writer thread has taken but not yet written, together.
+queued and those the writer thread has taken but not yet written, together. With `max_lag_s` (the
+runtime: `chunk_max_s`) a message that waited longer than that for the writer is dropped and
+counted ("dropped_late"), so the file never falls seconds behind when the writer cannot keep up
+(a LiDAR flood: 64 MiB of 3.1 MB clouds waited 5 s, all lost to a SIGKILL; issue 21).
 
 Durability (RELIABILITY #12). The writer thread finishes the open chunk (mcap's `Writer.flush`)
 once its oldest message was handed to `write` `chunk_max_s` ago, or when it outgrows
@@ -88,6 +91,12 @@ class _Item:
     enqueued_s: float  # clock.now() when write() accepted it [s]
 
 
+#: The writer thread syncs the file to disk every this many bytes. Without it the kernel held up to
+#: ~30 s of writes (its dirty expiry): 500 MB under LiDAR floods, and the fsync that finishes the
+#: file on SIGTERM took 1.4 s of the 2 s stop budget (RELIABILITY #15, issue 21).
+SYNC_EVERY_BYTES = 16 * 1024 * 1024
+
+
 class _OpenFile:
     """One MCAP file being written, with its schema and channel ids."""
 
@@ -105,6 +114,18 @@ class _OpenFile:
         self.channel_ids: dict[tuple[str, str], int] = {}
         self.sequence: Counter[int] = Counter()  # per channel, so a reader can spot gaps
         self.messages = 0
+        self.synced_bytes = 0  # file position of the last fdatasync
+
+    def sync_behind(self, every_bytes: int) -> bool:
+        """fdatasync once `every_bytes` more were written (the writer thread): the final fsync in
+        `finish()` then has little left to write."""
+        pos = self.stream.tell()
+        if pos - self.synced_bytes < every_bytes:
+            return False
+        self.stream.flush()
+        os.fdatasync(self.stream.fileno())
+        self.synced_bytes = pos
+        return True
 
     def channel(self, topic: str, schema: Ros2Schema) -> int:
         key = (topic, schema.name)
@@ -146,6 +167,7 @@ class Recorder:
         prefix: str = "semnav",
         metadata: Mapping[str, str] | None = None,
         file_name: str | None = None,
+        max_lag_s: float | None = None,
     ):
         if chunk_size_bytes <= 0:
             raise ValueError(f"chunk_size_bytes must be > 0 (got {chunk_size_bytes})")
@@ -157,6 +179,8 @@ class Recorder:
             raise ValueError(f"compression must be one of {sorted(_COMPRESSION)} (got {compression!r})")
         if queue_max_bytes <= 0:
             raise ValueError(f"queue_max_bytes must be > 0 (got {queue_max_bytes})")
+        if max_lag_s is not None and not max_lag_s > 0:
+            raise ValueError(f"max_lag_s must be > 0 (got {max_lag_s})")
         self.directory = Path(directory)
         self.chunk_size_bytes = int(chunk_size_bytes)
         self.chunk_max_s = float(chunk_max_s)
@@ -165,6 +189,9 @@ class Recorder:
         self.typestore = typestore if typestore is not None else default_typestore()
         self.compression: Compression = compression
         self.queue_max_bytes = int(queue_max_bytes)
+        # A message that waited longer than this for the writer thread is dropped, not written
+        # (counted "dropped_late"); None: every accepted message is written (simulated clocks).
+        self.max_lag_s = None if max_lag_s is None else float(max_lag_s)
         self.prefix = prefix
         if file_name is not None and (not file_name.endswith(".mcap") or Path(file_name).name != file_name):
             raise ValueError(f"file_name must be a bare name ending in .mcap (got {file_name!r})")
@@ -189,6 +216,7 @@ class Recorder:
         self.written = 0
         self.bytes_written = 0
         self.dropped_full: Counter[str] = Counter()
+        self.dropped_late: Counter[str] = Counter()
         self.rejected: Counter[str] = Counter()
         self.write_errors = 0
         self.failed: str | None = None
@@ -306,6 +334,7 @@ class Recorder:
             "queued": len(self._queue),
             "queued_bytes": self._queue_bytes,
             "dropped_full": dict(self.dropped_full),
+            "dropped_late": dict(self.dropped_late),
             "rejected": dict(self.rejected),
             "write_errors": self.write_errors,
             "failed": self.failed,
@@ -351,7 +380,12 @@ class Recorder:
                 while batch:
                     item = batch.popleft()
                     try:
-                        self._write_item(item)
+                        if self._late(item):
+                            self.dropped_late[item.topic] += 1
+                        else:
+                            self._write_item(item)
+                            if self._file is not None:
+                                self._file.sync_behind(SYNC_EVERY_BYTES)
                     finally:
                         with self._cond:
                             self._queue_bytes -= len(item.data)
@@ -378,6 +412,9 @@ class Recorder:
             return None
         remaining = self._unflushed_since_s + self.chunk_max_s - self.clock.now()
         return remaining if remaining <= 0 else max(_MIN_WAIT_S, min(remaining, self.chunk_max_s))
+
+    def _late(self, item: _Item) -> bool:
+        return self.max_lag_s is not None and self.clock.now() - item.enqueued_s > self.max_lag_s
 
     def _flush_due(self) -> bool:
         since = self._unflushed_since_s

@@ -302,3 +302,42 @@ def test_the_queue_bound_covers_the_batch_the_writer_holds(tmp_path: Path, monke
     assert accepted == 3, f"{accepted} more accepted while the writer held one (old code: 4)"
     assert held <= 4000
     assert rec.dropped_full["/big"] == 6
+
+
+def test_the_writer_syncs_behind_so_finishing_has_little_left(tmp_path: Path, monkeypatch) -> None:
+    """Every SYNC_EVERY_BYTES handed to the kernel are fdatasync'ed by the writer thread, so the
+    fsync that finishes the file on SIGTERM does not write the last ~30 s of a flood (issue 21)."""
+    import os
+
+    from semnav.recording import writer
+
+    synced: list[int] = []
+    real = os.fdatasync
+    monkeypatch.setattr(writer.os, "fdatasync", lambda fd: (synced.append(fd), real(fd)))
+    monkeypatch.setattr(writer, "SYNC_EVERY_BYTES", 100_000)
+    payload = cdr_string("x" * 20_000)
+    with Recorder(tmp_path, chunk_size_bytes=30_000, compression="none") as rec:
+        for i in range(30):  # 600 kB in 30 chunks
+            rec.write("/big", "std_msgs/msg/String", payload, T0_NS + i)
+            time.sleep(0.005)
+        deadline = time.monotonic() + 5.0
+        while rec.status()["written"] < 30 and time.monotonic() < deadline:
+            time.sleep(0.01)
+    assert len(synced) >= 4, synced  # ~6 x 100 kB; the old writer synced only in finish()
+
+
+def test_with_max_lag_a_message_that_waited_too_long_is_dropped_not_written(tmp_path: Path) -> None:
+    """RELIABILITY #12 under floods: a writer that cannot keep up drops what waited longer than
+    `max_lag_s` (counted), so the file is never seconds behind what a SIGKILL would cut."""
+    clock = FakeClock()
+    rec = Recorder(tmp_path, clock=clock, chunk_max_s=0.5, max_lag_s=0.5)
+    payload = cdr_string("y")
+    rec.start()
+    with rec._cond:  # the writer thread waits for the queue's lock: it is "behind"
+        assert rec.write("/old", "std_msgs/msg/String", payload, T0_NS)
+        clock.tick(2.0)
+        assert rec.write("/new", "std_msgs/msg/String", payload, T0_NS + 1)
+    rec.close()
+    st = rec.status()
+    assert st["dropped_late"] == {"/old": 1} and st["written"] == 1
+    assert [m.topic for m in read_messages(rec.files[0])] == ["/new"]
