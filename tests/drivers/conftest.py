@@ -3,7 +3,6 @@ fake session that lets tests drive the real subscriber callbacks without a trans
 
 from __future__ import annotations
 
-import socket
 from collections.abc import Iterator
 from typing import Any
 
@@ -11,20 +10,9 @@ import pytest
 
 from drivers.zenoh_session import open_session
 from semnav.config.schema import ZenohConfig
+from semnav.soak.procs import FAST_OPEN, endpoint, free_port
 
-#: Do not wait the default 500 ms for gossip at open (tests wait for matching subscribers instead).
-FAST_OPEN = {"scouting/delay": 0}
-
-
-def free_port() -> int:
-    """A TCP port free on 127.0.0.1 right now (bound and released)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def endpoint(port: int) -> str:
-    return f"tcp/127.0.0.1:{port}"
+__all__ = ["FAST_OPEN", "endpoint", "free_port"]
 
 
 @pytest.fixture
