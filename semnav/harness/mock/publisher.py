@@ -12,13 +12,16 @@ It runs one `SimEpisode` in real time and speaks the zenoh-bridge-ros2dds conven
 | `camera/camera_info`     | sensor_msgs/CameraInfo      | 1 Hz                                 |
 | `cmd_vel` (in)           | Twist or TwistStamped       | drives the robot (`zenoh.cmd_vel_type`) |
 | `sim/status` (queryable) | JSON ground truth           | on request                           |
+| `sim/fault` (queryable)  | JSON faults to inject       | on request (`semnav soak`)           |
 
 One loop thread integrates the latest `cmd_vel` (zero after `cmd_timeout_s` without one, as a
 robot's base controller does) at the odometry rate and publishes odometry. LiDAR and camera frames
 are rendered by worker processes (`semnav/harness/mock/render.py`); a frame that falls due while its
 worker is still busy is dropped and counted, so odometry keeps its rate and sensor frames never lag
 behind the robot. `sim/status` reports the true pose, distance to goal, path length, collisions and
-the achieved rates: the dry run's ground truth.
+the achieved rates: the dry run's ground truth. A get on `sim/fault` with `{"mute": ["odom",
+"lidar", "camera"], "nan_odom": true}` stops those streams or turns the odometry's position into
+NaN until the next such get (`{}` clears them); the reliability suite injects its faults so.
 
 The zenoh subscriber callback only stores the latest payload (no decoding, no zenoh calls); the
 loop decodes it. Status queries are taken from a channel and answered by the loop.
@@ -36,7 +39,7 @@ import zenoh
 
 from drivers import ros_codec as rc
 from drivers.topics import inputs, outputs
-from drivers.zenoh_session import cdr_encoding, key, sample_schema
+from drivers.zenoh_session import cdr_encoding, direct_callback, key, sample_schema
 from semnav.camera import CameraModel
 from semnav.config.schema import RootConfig
 from semnav.harness.mock.render import RenderWorker, Request
@@ -46,6 +49,8 @@ from semnav.messages import CameraIntrinsics, MessageError, Odometry
 from semnav.sim.episode import SimEpisode
 
 CAMERA_INFO_PERIOD_S = 1.0
+FAULT_KEY = "sim/fault"
+FAULT_STREAMS = ("odom", "lidar", "camera")
 RATE_WINDOW_S = 5.0
 MAX_STEP_S = 0.1  # a longer stall of the loop is integrated as this (the robot does not teleport)
 
@@ -93,6 +98,7 @@ class MockPublisher:
         self.keys = {n: ins[n].key for n in published} | {
             "cmd_vel": outs["cmd_vel"].key,
             "status": key(cfg.zenoh.keys, cfg.zenoh.keys.sim_status),
+            "fault": key(cfg.zenoh.keys, FAULT_KEY),
         }
         self._pubs = {
             n: session.declare_publisher(ins[n].key, encoding=cdr_encoding(ins[n].ros_type))
@@ -100,8 +106,12 @@ class MockPublisher:
         }
         self._lock = threading.Lock()
         self._cmd_payload: tuple[bytes, str | None, float] | None = None  # guarded by _lock
-        self._cmd_sub = session.declare_subscriber(self.keys["cmd_vel"], self._on_cmd)
+        self._cmd_sub = session.declare_subscriber(self.keys["cmd_vel"], direct_callback(self._on_cmd))
         self._status_q = session.declare_queryable(self.keys["status"], complete=True)
+        self._fault_q = session.declare_queryable(self.keys["fault"], complete=True)
+        self.mute: set[str] = set()  # streams not published ("odom", "lidar", "camera")
+        self.nan_odom = False  # the odometry's position is NaN
+        self.withheld = {"odom": 0, "lidar": 0, "camera": 0}  # messages not sent for a fault
         self.cmd = (0.0, 0.0)
         self.cmd_stamp: float | None = None
         self.cmd_received = 0
@@ -155,15 +165,21 @@ class MockPublisher:
         return self.cmd
 
     def _publish_odom(self, now: float) -> None:
+        if "odom" in self.mute:
+            self.withheld["odom"] += 1
+            return
         o = self.ep.odometry()
-        msg = Odometry(o.x_m, o.y_m, o.yaw_rad, o.v_mps, o.w_radps, time.time())
+        x_m = float("nan") if self.nan_odom else o.x_m
+        msg = Odometry(x_m, o.y_m, o.yaw_rad, o.v_mps, o.w_radps, time.time())
         self._pubs["odom"].put(rc.encode_odometry(msg, frame_id="odom", child_frame_id="base_link"))
         self.rates["odom"].tick(now)
 
     def _sensors(self, now: float, due: dict[str, bool]) -> None:
         for kind, w in self.workers.items():
             out = w.poll()
-            if out is not None:
+            if out is not None and kind in self.mute:
+                self.withheld[kind] += 1
+            elif out is not None:
                 for name, payload in out.items():
                     self._pubs[name].put(payload)
                 self.rates[kind].tick(now)
@@ -173,7 +189,31 @@ class MockPublisher:
                 else:
                     self.dropped[kind] += 1
 
+    def _set_faults(self, query: Any) -> None:
+        try:
+            req = json.loads(query.payload.to_bytes()) if query.payload is not None else {}
+            mute = set(req.get("mute", []))
+            unknown = sorted(mute - set(FAULT_STREAMS))
+            if unknown:
+                raise ValueError(f"unknown stream(s) {unknown}; known: {list(FAULT_STREAMS)}")
+            self.mute, self.nan_odom = mute, bool(req.get("nan_odom", False))
+            self.log.info("faults set", mute=sorted(self.mute), nan_odom=self.nan_odom)
+            reply = {"ok": True, "mute": sorted(self.mute), "nan_odom": self.nan_odom}
+        except (ValueError, AttributeError, TypeError) as exc:
+            reply = {"ok": False, "error": str(exc)}
+        query.reply(self.keys["fault"], json.dumps(reply).encode(), encoding=zenoh.Encoding.APPLICATION_JSON)
+
     def _answer_queries(self) -> None:
+        while True:
+            q = self._fault_q.try_recv()
+            if q is None:
+                break
+            try:
+                self._set_faults(q)
+            except Exception as exc:
+                self.log.debug("fault reply failed", error=str(exc))
+            finally:
+                q.drop()
         while True:
             q = self._status_q.try_recv()
             if q is None:
@@ -258,6 +298,7 @@ class MockPublisher:
             "mean_rates_hz": {n: round(rt.count / max(elapsed, 1e-6), 2) for n, rt in self.rates.items()},
             "published": {n: rt.count for n, rt in self.rates.items()},
             "dropped": dict(self.dropped),
+            "faults": {"mute": sorted(self.mute), "nan_odom": self.nan_odom, "withheld": dict(self.withheld)},
             "render": {n: w.stats() for n, w in self.workers.items()},
             "cmd_vel": {
                 "received": self.cmd_received,
@@ -273,7 +314,7 @@ class MockPublisher:
         self._closed = True
         for w in self.workers.values():
             w.close()
-        for ent in (self._cmd_sub, self._status_q, *self._pubs.values()):
+        for ent in (self._cmd_sub, self._status_q, self._fault_q, *self._pubs.values()):
             try:
                 ent.undeclare()
             except Exception as exc:
