@@ -12,7 +12,6 @@ from __future__ import annotations
 import contextlib
 import json
 import shutil
-import socket
 import subprocess
 import threading
 import time
@@ -25,33 +24,17 @@ import pytest
 
 zenoh = pytest.importorskip("zenoh")
 
-DEPLOY = Path(__file__).resolve().parents[2] / "deploy" / "zenoh"
-USERS = {"semnav": "pw-runtime", "operator": "pw-operator", "bridge": "pw-bridge", "viewer": "pw-viewer"}
+from semnav.soak.acl import DEPLOY, USERS, client_config, router_config  # noqa: E402
+from semnav.soak.procs import free_port  # noqa: E402
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def router_config(port: int, credentials: Path, acl: bool = True) -> Any:
+def test_shipped_router_config_denies_by_default_with_scouting_off() -> None:
     cfg = json5.loads((DEPLOY / "acl.json5").read_text())
     assert cfg["access_control"]["enabled"] is True
     assert cfg["access_control"]["default_permission"] == "deny"
     assert cfg["scouting"]["multicast"]["enabled"] is False and cfg["scouting"]["gossip"]["enabled"] is False
-    cfg["access_control"]["enabled"] = acl  # False only for the control experiment
-    cfg["listen"]["endpoints"] = [f"tcp/127.0.0.1:{port}"]
-    cfg["transport"]["auth"]["usrpwd"]["dictionary_file"] = str(credentials)
-    return zenoh.Config.from_json5(json.dumps(cfg))
-
-
-def client_config(port: int, user: str, password: str) -> Any:
-    cfg = json5.loads((DEPLOY / "client.json5").read_text())
-    assert cfg["mode"] == "client" and cfg["scouting"]["multicast"]["enabled"] is False
-    cfg["connect"]["endpoints"] = [f"tcp/127.0.0.1:{port}"]
-    cfg["transport"]["auth"]["usrpwd"] = {"user": user, "password": password}
-    return zenoh.Config.from_json5(json.dumps(cfg))
+    client = json5.loads((DEPLOY / "client.json5").read_text())
+    assert client["mode"] == "client" and client["scouting"]["multicast"]["enabled"] is False
 
 
 class Inbox:
