@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 TORCH_SPEC ?= torch==2.13.0
 STAMP := $(VENV)/.installed
 
-.PHONY: setup dry-run test test-slow test-all lint format typecheck bench clean-venv
+.PHONY: setup dry-run test test-slow test-all reliability reliability-long lint format typecheck bench clean-venv
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -30,6 +30,14 @@ test-slow: $(STAMP)
 
 test-all: $(STAMP)
 	$(BIN)/python -m pytest
+
+## RELIABILITY.md's promises on real processes over Zenoh on loopback; prints the table (docs/RELIABILITY.md).
+reliability: $(STAMP)
+	$(BIN)/semnav soak
+
+## The same with 10 minutes of driving under LiDAR floods and fuzz (issue 21).
+reliability-long: $(STAMP)
+	$(BIN)/semnav soak --minutes 10
 
 lint: $(STAMP)
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .
