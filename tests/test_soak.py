@@ -10,8 +10,6 @@ controlled load by tests/runtime/test_faults.py; `semnav soak` itself fails on t
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
 from semnav.soak.suite import Soak, table
@@ -19,8 +17,8 @@ from semnav.soak.suite import Soak, table
 HOST_TIMING_ROWS = {4}
 
 
-def _run(minutes: float, workdir: Path) -> None:
-    rows = Soak(minutes=minutes, workdir=workdir).run_all()
+def _run(minutes: float) -> None:
+    rows = Soak(minutes=minutes).run_all()  # in a temp dir, removed after (its recording is large)
     print("\n" + table(rows))
     measured = {r.n for r in rows if r.ok is not None}
     assert measured >= {1, 3, 4, 5, 6, 7, 8, 10, 11, 12, 13, 14, 15, 16}, sorted(measured)
@@ -28,11 +26,11 @@ def _run(minutes: float, workdir: Path) -> None:
     assert not failed, "\n".join(f"#{r.n} {r.promise}: {r.figure} (bound {r.bound})" for r in failed)
 
 
-def test_short_reliability_suite(tmp_path: Path) -> None:
-    _run(0.5, tmp_path)
+def test_short_reliability_suite() -> None:
+    _run(0.5)
 
 
 @pytest.mark.slow
 @pytest.mark.timeout(1500)
-def test_ten_minute_soak(tmp_path: Path) -> None:
-    _run(10.0, tmp_path)
+def test_ten_minute_soak() -> None:
+    _run(10.0)

@@ -17,7 +17,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("soak", help="the reliability suite: every promise over Zenoh on loopback")
     p.add_argument("--minutes", type=float, default=0.5, help="length of the flood and fuzz soak")
-    p.add_argument("--workdir", default=None, help="keep the recording and logs here (default: a temp dir)")
+    p.add_argument(
+        "--workdir",
+        default=None,
+        help="keep the recordings and logs here (default: a temp dir, removed after)",
+    )
     p.add_argument("--no-acl", action="store_true", help="skip the access-control runtime")
     p.add_argument(
         "--rss-ceiling-mb", type=float, default=RSS_CEILING_MB, help="the runtime's resident memory bound"

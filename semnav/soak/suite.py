@@ -289,6 +289,8 @@ class Soak:
             self.row(0, "the suite itself", f"stopped: {exc}", "runs to the end", False)
         finally:
             self._close()
+            if self._own_workdir:  # the recordings of a soak are GBs: kept only in a --workdir
+                shutil.rmtree(self.workdir, ignore_errors=True)
         self._untestable_rows()
         self.say(f"soak done in {time.monotonic() - t_start:.0f} s")
         return sorted(self.rows, key=lambda r: r.n)
