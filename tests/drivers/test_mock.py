@@ -15,10 +15,10 @@ from drivers.zenoh_session import cdr_encoding, open_session
 from semnav.config import load_config
 from semnav.harness.mock.replay import ReplayPublisher
 from semnav.harness.mock.scene import SCENES, default_scene
-from semnav.messages import Odometry, VelocityCommand
+from semnav.messages import MessageError, Odometry, VelocityCommand
 from semnav.recording import Recorder
 from tests.drivers.conftest import FAST_OPEN, endpoint, free_port
-from tests.drivers.procs import start_mock, stop, wait_reply
+from tests.drivers.procs import get_json, start_mock, stop, wait_reply
 
 
 @pytest.fixture(scope="module")
@@ -112,6 +112,46 @@ def test_mock_publishes_real_cdr_at_rates_and_follows_cmd_vel(cfg, mock_proc):
         pub.undeclare()
         for sub in subs:
             sub.undeclare()
+
+
+def test_sim_fault_mutes_a_stream_and_nan_odometry_until_cleared(cfg, mock_proc):
+    """The reliability suite's fault injection: `sim/fault` stops a stream or makes the odometry
+    NaN until the next set; an unknown stream is refused."""
+    proc, port = mock_proc
+    odom: list[tuple[float, float]] = []  # (receive time, x)
+    lock = threading.Lock()
+
+    def on_odom(sample):
+        try:
+            x = rc.decode_odometry(sample.payload.to_bytes()).x_m
+        except MessageError as err:  # the decoder refuses the NaN pose
+            x = float("nan") if err.reason == "nan" else float("inf")
+        with lock:
+            odom.append((time.monotonic(), x))
+
+    z = cfg.zenoh
+    with open_session(z, listen=[], connect=[endpoint(port)], multicast_scouting=False, extra=FAST_OPEN) as s:
+        wait_reply(s, "sim/status", proc)
+        sub = s.declare_subscriber("odometry/filtered", on_odom)
+        time.sleep(0.5)
+        assert get_json(s, "sim/fault", {"mute": ["odom"]})[1]["mute"] == ["odom"]
+        t_mute = time.monotonic()
+        time.sleep(0.6)
+        with lock:
+            late = [t for t, _ in odom if t > t_mute + 0.2]
+        assert late == []
+        assert get_json(s, "sim/fault", {"nan_odom": True})[1] == {"ok": True, "mute": [], "nan_odom": True}
+        time.sleep(0.3)
+        with lock:
+            assert odom and np.isnan(odom[-1][1])
+        assert get_json(s, "sim/fault", {})[1]["nan_odom"] is False
+        time.sleep(0.3)
+        with lock:
+            assert np.isfinite(odom[-1][1])
+        assert get_json(s, "sim/fault", {"mute": ["sonar"]})[1]["ok"] is False
+        status = wait_reply(s, "sim/status", proc)
+        assert status["faults"]["withheld"]["odom"] > 0 and status["faults"]["mute"] == []
+        sub.undeclare()
 
 
 def test_replay_publishes_recorded_inputs_but_never_cmd_vel(cfg, tmp_path: Path, session_pair):
