@@ -56,10 +56,11 @@ from semnav.soak.procs import (
     wait_reply,
 )
 
-#: Resident memory the runtime must stay under through the soak [MB] (RELIABILITY #8). Measured
-#: on the 2-core host: ~300 MB idle after start-up, ~330-360 MB driving with the recorder and
-#: floods (docs/RELIABILITY.md); before the fix the floods took it past 530 MB.
-RSS_CEILING_MB = 450.0
+#: Resident memory the runtime must stay under through the soak [MB] (RELIABILITY #8): ~300 MB
+#: after start-up, up to 64 MiB of recorder queue, the clouds in flight. Measured on the 2-core
+#: host (docs/RELIABILITY.md): peaks of 404-444 MB under floods (the 10-minute soak: 444 MB under
+#: the 450 MB bound it then had; 480 leaves headroom on a loaded CI host); the old code, 587 MB.
+RSS_CEILING_MB = 480.0
 #: RSS may rise this much from the soak's first half to its second [MB]: "levels off".
 RSS_LEVEL_MB = 30.0
 MAX_PAYLOAD_BYTES = 4 * 1024 * 1024  # the runtime's zenoh.max_payload_bytes here: 3.1 MB clouds pass
