@@ -571,10 +571,12 @@ class Soak:
         )  # fmt: skip
 
     def _copy_recording(self) -> None:
-        """The file as a SIGKILL would leave it: its bytes now (salvaged and read after the run)."""
-        self.copy_wall_s = time.time()
+        """The file as a SIGKILL would leave it: its bytes now (salvaged and read after the run).
+        The time is taken after the copy: what was appended while copying may be in it, so the
+        loss measured from then is an upper bound."""
         self.copy = self.workdir / "killed-copy.mcap"
         shutil.copyfile(self.record, self.copy)
+        self.copy_wall_s = time.time()
 
     def _sigterm(self) -> None:
         v0 = self.drive()
