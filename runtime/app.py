@@ -133,8 +133,13 @@ class RuntimeApp:
     def build(self) -> RuntimeApp:
         """Load the segmenter and the candidate source (raises with a clear message if missing),
         and compile the numba kernels (semnav.jit) so that the first planning cycle runs at speed."""
+        from runtime.malloc import MMAP_THRESHOLD_BYTES, bound_large_allocations
         from semnav.jit import warm_up
 
+        if bound_large_allocations():  # RELIABILITY #8: large buffers go back to the system
+            self.log.info(
+                "malloc: buffers from 1 MiB up are mapped apart", threshold_bytes=MMAP_THRESHOLD_BYTES
+            )
         warm_up()
         if self.segmenter is None:
             self.segmenter = build_segmenter(self.cfg.segmentation, self.cfg.sim)
@@ -215,6 +220,7 @@ class RuntimeApp:
                 queue_max_bytes=rc.queue_max_bytes,
                 prefix=self.record_path.stem,
                 file_name=self.record_path.name,
+                max_lag_s=rc.chunk_max_s,  # RELIABILITY #12: never seconds behind under floods
             )
         else:
             if Path(rc.directory).is_dir():
@@ -223,7 +229,7 @@ class RuntimeApp:
                         self._log_salvage(report, kept=report.source)
                 except Exception as exc:  # salvage never keeps the runtime from starting
                     self.log.error("salvage of earlier recordings failed", error=repr(exc))
-            self.recorder = Recorder.from_config(rc, clock)
+            self.recorder = Recorder.from_config(rc, clock, max_lag_s=rc.chunk_max_s)
         self.recorder.start()
         self.tap = RecordingTap(self.session, self.cfg.zenoh, self.recorder)
 
