@@ -415,6 +415,9 @@ class Soak:
         limit = self.cfg.rates.inputs.camera.timeout_s
         status_period = 1.0 / self.cfg.rates.tasks.status_hz
         self.drive()
+        # Start from normal operation: on a slow host the camera (the mock renders it) may itself
+        # fall behind its staleness limit, and a degraded state before the fault measures nothing.
+        normal_before = self.wait(lambda: self.status().get("operation") == "normal", 30.0, 0.2)
         t_mute = time.monotonic()
         self.fault(mute=["camera"])
         try:
@@ -426,14 +429,16 @@ class Soak:
             moving = max((c[1] for c in self.cmds.since(t_deg)), default=0.0)
         finally:
             self.fault()
-        back = self.wait(lambda: self.status().get("operation") == "normal", limit + status_period + 5, 0.2)
+        back = self.wait(lambda: self.status().get("operation") == "normal", limit + status_period + 15, 0.2)
         bound = limit + status_period + 0.5
         self.row(
             1, "stale camera degrades, does not stop",
-            f"'degraded' in status {t_deg - t_mute:.2f} s after the last frame; still driving at "
+            ("" if normal_before else "normal operation never reached before the fault (camera slower "
+             "than its staleness limit on this host); ")
+            + f"'degraded' in status {t_deg - t_mute:.2f} s after the last frame; still driving at "
             f"{moving:.2f} m/s; normal again: {bool(back)}",
             f"<= {bound:.1f} s ({limit:g} s + status period {status_period:g} s + 0.5 s), v > 0",
-            bool(degraded) and t_deg - t_mute <= bound and moving > 0.05 and bool(back),
+            bool(normal_before) and bool(degraded) and t_deg - t_mute <= bound and moving > 0.05 and bool(back),
             "tests/runtime/test_faults.py::test_stale_camera_degrades_without_stopping_and_recovers",
         )  # fmt: skip
 
