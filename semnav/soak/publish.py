@@ -96,15 +96,22 @@ def main(argv: list[str] | None = None) -> int:
         counted = session.declare_publisher(
             keys["gps"], encoding=cdr_encoding(rc.NAVSATFIX), congestion_control=zenoh.CongestionControl.BLOCK
         )
+        # Oversize payloads must reach the runtime to be counted there: BLOCK, not the flood's DROP
+        # (under load the transmit queue dropped one of three at this end).
+        oversize = session.declare_publisher(
+            keys["lidar"],
+            encoding=cdr_encoding(rc.POINTCLOUD2),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )
         deadline = time.monotonic() + 5.0
-        while not all(p.matching_status.matching for p in (*pubs.values(), counted)):
+        while not all(p.matching_status.matching for p in (*pubs.values(), counted, oversize)):
             if time.monotonic() > deadline or stop.wait(0.05):
                 break
         t0 = time.monotonic()
         big = ground_cloud(FLOOD_POINTS, args.ground_z, 0.0).points
         next_fuzz = t0
         for _ in range(args.oversize):
-            pubs["lidar"].put(bytes(args.oversize_bytes + 1024))
+            oversize.put(bytes(args.oversize_bytes + 1024))
             sent["oversize"] += 1
         while not stop.is_set() and time.monotonic() - t0 < args.seconds:
             now = time.monotonic()

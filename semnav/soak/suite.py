@@ -63,6 +63,7 @@ from semnav.soak.procs import (
 RSS_CEILING_MB = 480.0
 #: RSS may rise this much from the soak's first half to its second [MB]: "levels off".
 RSS_LEVEL_MB = 30.0
+LEVEL_MIN_S = 120.0  # ... judged in soaks at least this long [s]
 MAX_PAYLOAD_BYTES = 4 * 1024 * 1024  # the runtime's zenoh.max_payload_bytes here: 3.1 MB clouds pass
 TRANSPORT_MAX_BYTES = 8 * 1024 * 1024
 CRUISE_MPS = 0.4  # "driving": a command at least this fast
@@ -191,8 +192,12 @@ class Soak:
         acl: bool = True,
         log: Callable[[str], None] | None = None,
         rss_ceiling_mb: float = RSS_CEILING_MB,
+        slack_s: float = STOP_SLACK_S,
     ):
+        """`slack_s`: what a stop bound allows beyond the staleness limit and the fault ramp, for
+        delivery and this host's scheduling (the suite's own bound: STOP_SLACK_S)."""
         self.soak_s = minutes * 60.0
+        self.slack_s = slack_s
         self.acl = acl
         self.rss_ceiling_mb = rss_ceiling_mb
         self.cfg = RootConfig()
@@ -398,7 +403,7 @@ class Soak:
         cmds = self.cmds.since(t_mute)
         drops = [a[1] - b[1] for a, b in itertools.pairwise(cmds)]
         v0 = max([v0] + [c[1] for c in cmds])  # it may still speed up until the input is stale
-        bound = limit + v0 / fault + STOP_SLACK_S
+        bound = limit + v0 / fault + self.slack_s
         figure = (
             "no zero command" if t_zero is None else f"zero {t_zero - t_mute:.2f} s after the last message"
         )
@@ -406,7 +411,7 @@ class Soak:
         self.row(
             1, f"stale {stream} stops the robot (from {v0:.2f} m/s at most)",
             f"{figure}; max step {max(drops, default=0):.3f} m/s; reason {reason!r}",
-            f"<= {bound:.2f} s ({limit:g} s + v/{fault:g} m/s^2 + {STOP_SLACK_S} s), a ramp",
+            f"<= {bound:.2f} s ({limit:g} s + v/{fault:g} m/s^2 + {self.slack_s:g} s), a ramp",
             t_zero is not None and t_zero - t_mute <= bound and smooth and stream in reason,
             "tests/runtime/test_faults.py::test_stale_input_stops_robot_at_the_fault_deceleration",
         )  # fmt: skip
@@ -459,7 +464,7 @@ class Soak:
         finally:
             self.fault()
         v0 = max([v0] + [c[1] for c in self.cmds.since(t0)])
-        bound = limit + v0 / self.cfg.safety.fault_decel_mps2 + STOP_SLACK_S
+        bound = limit + v0 / self.cfg.safety.fault_decel_mps2 + self.slack_s
         n_bad = self.cmds.bad - bad0
         self.row(
             6, "NaN odometry rejected and counted, never reaches a command",
@@ -524,11 +529,13 @@ class Soak:
         first, second = self.rss.between(t0, half), self.rss.between(half, t1)
         peak = max(samples, default=float("nan"))
         rise = max(second, default=0.0) - max(first, default=0.0)
+        levels = self.soak_s >= LEVEL_MIN_S  # a few clouds' halves say nothing about levelling off
         self.row(
             8, f"floods cannot grow memory ({self.soak_s / 60:g} min, {sent.get('flood', 0)} x 3.1 MB clouds)",
             f"RSS {rss_before:.0f} MB before, peak {peak:.0f} MB, 2nd half - 1st half {rise:+.0f} MB",
-            f"peak <= {self.rss_ceiling_mb:.0f} MB, rise <= {RSS_LEVEL_MB:.0f} MB",
-            peak <= self.rss_ceiling_mb and rise <= RSS_LEVEL_MB,
+            f"peak <= {self.rss_ceiling_mb:.0f} MB, "
+            + (f"rise <= {RSS_LEVEL_MB:.0f} MB" if levels else f"rise judged from {LEVEL_MIN_S / 60:g} min"),
+            peak <= self.rss_ceiling_mb and (rise <= RSS_LEVEL_MB or not levels),
             "tests/drivers/test_zenoh_sensors.py::test_samples_are_handled_on_zenohs_thread_and_never_queued_"
             "behind_a_stall; tests/test_soak.py",
         )  # fmt: skip
