@@ -138,7 +138,14 @@ selection:
   occlusion_threshold: 2.0
   out_of_image_cost: 2.0
   hysteresis: 0.5
+  hysteresis_rel: 0.0         # (ours) margin also this share of |J_curr|; 0: epsilon alone (paper)
+  plan_finish_radius_m: 0.0   # (ours) finished with the last waypoint this near or all but it passed; 0: all passed
   policy: async
+  terrain_placement: false    # (ours) waypoints on the elevation map's ground before projection; false: z = 0
+  ground_memory_s: 0.0        # (ours) c_j of ground seen kept this long for waypoints out of view; 0: C_out
+  ground_memory_cell_m: 0.5   # ... the memory's cell side [m]
+  ground_memory_range_m: 15.0 # ... ground farther from the camera is not kept [m]
+  route_lookahead_m: 15.0     # (ours) the progress scorer's goal on a route: this far past the robot's nearest point
   # keep-out classes (not in the paper): ground-level classes never to enter. Their pixels are put
   # on the ground and remembered; a path segment or its sides near one: c_j += keep_out_cost
   keep_out_classes: [hole]
@@ -317,6 +324,7 @@ recovery:
   yaw_rate_radps: 0.6
   stuck_s: 15.0               # also turn when a followed plan moved the robot < stuck_distance_m in this long
   stuck_distance_m: 0.3
+  stuck_drops_plan: false     # (ours) a stuck turn drops the plan; false: the plan is followed again after it
 
 goal:
   tolerance_m: 1.5

@@ -125,7 +125,9 @@ def parse_prompts_request(payload: bytes) -> tuple[dict, list[str]]:
 def parse_goal_request(
     payload: bytes, max_range_m: float = 10_000.0
 ) -> tuple[GoalPose | GpsGoal | None, list[str]]:
-    """`{"x": m, "y": m}` (odom frame; optional "frame": "odom") or `{"lat": deg, "lon": deg}`."""
+    """`{"x": m, "y": m}` (odom frame; optional "frame": "odom"), `{"route": [[x, y], ...]}` (odom
+    frame, optional "frame": "odom"; the last point is the goal, semnav.route) or
+    `{"lat": deg, "lon": deg}`."""
     req, errs = parse_json_request(payload)
     if errs:
         return None, errs
@@ -140,6 +142,19 @@ def parse_goal_request(
             if not (_number(req["x"]) and _number(req["y"])):
                 return None, ["x, y: expected numbers [m]"]
             return validate_goal(GoalPose(float(req["x"]), float(req["y"]), "odom"), max_range_m), []
+        if keys in ({"route"}, {"route", "frame"}):
+            frame = req.get("frame", "odom")
+            if frame != "odom":
+                return None, [f"frame: only 'odom' routes are accepted, got {frame!r}"]
+            pts = req["route"]
+            if not (
+                isinstance(pts, list)
+                and pts
+                and all(isinstance(p, list) and len(p) == 2 and _number(p[0]) and _number(p[1]) for p in pts)
+            ):
+                return None, ["route: expected a list of [x, y] number pairs [m]"]
+            route = tuple((float(p[0]), float(p[1])) for p in pts)
+            return validate_goal(GoalPose(route[-1][0], route[-1][1], "odom", route), max_range_m), []
         if keys == {"lat", "lon"}:
             if not (_number(req["lat"]) and _number(req["lon"])):
                 return None, ["lat, lon: expected numbers [deg]"]
@@ -148,7 +163,7 @@ def parse_goal_request(
         return None, [f"goal: {err}"]
     except OverflowError as exc:  # ints too large for a float
         return None, [f"goal: {exc}"]
-    return None, [f'payload: expected {{"x", "y"}} or {{"lat", "lon"}}, got keys {sorted(keys)}']
+    return None, [f'payload: expected {{"x", "y"}}, {{"route"}} or {{"lat", "lon"}}, got keys {sorted(keys)}']
 
 
 # --------------------------------------------------------------------------------------------------

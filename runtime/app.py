@@ -257,7 +257,10 @@ class RuntimeApp:
             return {"lat": g.lat_deg, "lon": g.lon_deg}
         if odom is not None:
             p: GoalPose = odom.value
-            return {"x": p.x_m, "y": p.y_m, "frame": p.frame_id}
+            out = {"x": p.x_m, "y": p.y_m, "frame": p.frame_id}
+            if p.route is not None:
+                out["route"] = [list(q) for q in p.route]
+            return out
         return None
 
     def driver_stats(self) -> dict[str, Any]:

@@ -23,7 +23,9 @@ from semnav.control.obstacles import ObstacleMap
 from semnav.data.voxel import voxelise
 from semnav.geometry import Pose2D, planar_to_matrix4, transform_points3
 from semnav.selection.elevation import ElevationMap
+from semnav.selection.ground_memory import GroundCosts
 from semnav.selection.keepout import KeepOutCells
+from semnav.selection.terrain import Terrain
 
 INPUTS = ("lidar", "camera", "odom", "gps")
 EVENTS = ("goal", "gps_goal", "camera_info", "gt_classes")
@@ -161,6 +163,13 @@ class Observation:
     goal_polar: tuple[float, float] | None  # (rho [m], theta [rad]) in the robot frame
     n_clouds: int  # how many real clouds are behind `clouds` (< N_l right after start)
     detour: bool = False  # strayed past the detour budget: J_goal pulls harder (selection.detour)
+    # the point the selection scores toward: a route's look-ahead point (semnav.route), else the goal
+    target_odom: tuple[float, float] | None = None
+
+    @property
+    def scoring_goal(self) -> tuple[float, float] | None:
+        """The goal J_goal and the progress scorer measure to (odometry frame)."""
+        return self.target_odom if self.target_odom is not None else self.goal_odom
 
     @functools.cached_property
     def clouds(self) -> NDArray[np.float32]:
@@ -180,6 +189,18 @@ class ElevationState:
     stamp: float
     seen_s: NDArray[np.float32] | None = None  # (n_x, n_y) when each height was seen; -inf never
 
+    @functools.cached_property
+    def terrain(self) -> Terrain:
+        """The map's ground heights for waypoint placement (`selection.terrain_placement`), made
+        once per map, in the first reader's thread."""
+        return Terrain.of(self.map, self.pose)
+
+
+def terrain_for(elev: ElevationState | None, cfg: RootConfig) -> Terrain | None:
+    """The terrain to place waypoints on: the elevation map's with `selection.terrain_placement`,
+    else None (z = 0)."""
+    return elev.terrain if elev is not None and cfg.selection.terrain_placement else None
+
 
 @dataclass(frozen=True)
 class CostImage:
@@ -191,6 +212,7 @@ class CostImage:
     backend: str
     image_seq: int
     keep_out: KeepOutCells | None = None  # remembered keep-out cells (odometry frame)
+    ground: GroundCosts | None = None  # remembered ground costs (selection.ground_memory_s)
 
 
 @dataclass(frozen=True)

@@ -284,10 +284,15 @@ class InputChecks:
 
     def _goal_in_odom(self, g: GoalPose) -> GoalPose:
         if g.frame_id in self.table.odom_names:
-            return g if g.frame_id == ODOM else GoalPose(g.x_m, g.y_m, ODOM)
+            return g if g.frame_id == ODOM else GoalPose(g.x_m, g.y_m, ODOM, g.route)
         T = self.table.odom_from(g.frame_id)
         x, y, _ = T[:3, :3] @ np.array([g.x_m, g.y_m, 0.0]) + T[:3, 3]
-        return GoalPose(float(x), float(y), ODOM)
+        route = None
+        if g.route is not None:  # the route's points moved alike (z = 0)
+            p = np.asarray(g.route, np.float64) @ T[:2, :2].T + T[:2, 3]
+            route = tuple((float(a), float(b)) for a, b in p)
+            route = (*route[:-1], (float(x), float(y)))  # the same goal bits
+        return GoalPose(float(x), float(y), ODOM, route)
 
     def age_s(self, stamp_s: float) -> tuple[float, str]:
         """(now - stamp [s], which clock "now" was read from)."""

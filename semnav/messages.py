@@ -72,11 +72,15 @@ class Odometry:
 
 @dataclass(frozen=True)
 class GoalPose:
-    """A goal position in `frame_id`; the runtime moves it into the odometry frame at intake."""
+    """A goal position in `frame_id`; the runtime moves it into the odometry frame at intake.
+
+    `route` (ours, semnav.route): optionally the points of a coarse route to it in the same frame,
+    the last one the goal; the selection then scores toward a look-ahead point along it."""
 
     x_m: float
     y_m: float
     frame_id: str = "odom"
+    route: tuple[tuple[float, float], ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -160,6 +164,15 @@ def validate_goal(g: GoalPose, max_range_m: float = 10_000.0) -> GoalPose:
     _finite("goal", g.x_m, g.y_m)
     if math.hypot(g.x_m, g.y_m) > max_range_m:
         raise MessageError("range", f"goal {g.x_m, g.y_m} farther than {max_range_m} m")
+    if g.route is not None:
+        from semnav.route import route_problems
+
+        errs = route_problems(g.route, (g.x_m, g.y_m))
+        if errs:
+            raise MessageError("route", "; ".join(errs))
+        far = max(math.hypot(x, y) for x, y in g.route)
+        if far > max_range_m:
+            raise MessageError("range", f"a route point is {far:.0f} m out, farther than {max_range_m} m")
     return g
 
 

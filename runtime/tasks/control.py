@@ -105,6 +105,8 @@ class ControlTask(Task):
             pose = Pose2D(odom.x_m, odom.y_m, odom.yaw_rad)
             elev: ElevationState | None = self.board["elevation"].value
             plan_slot = self.board["plan"].latest()
+            if plan_slot is not None and plan_slot.value is None:
+                plan_slot = None  # dropped (a stuck turn with recovery.stuck_drops_plan): no plan
             rec_slot = self.board["recovery"].latest()
             goal_state = self.board["goal_state"].value
             recovering = (

@@ -18,7 +18,7 @@ import numpy as np
 
 from runtime.candidates import CandidateSource
 from runtime.slots import SlotBoard
-from runtime.state import CandidateSet, CostImage, ElevationState, Observation, RecoveryRequest
+from runtime.state import CandidateSet, CostImage, ElevationState, Observation, RecoveryRequest, terrain_for
 from runtime.task import Task
 from runtime.tasks.control import degraded_reason
 from semnav.camera import CameraModel
@@ -27,6 +27,7 @@ from semnav.geometry import Pose2D
 from semnav.selection.collision import FootprintMap, collision_filter, footprint_max_map, infeasible_summary
 from semnav.selection.costmap import flat_cost_image
 from semnav.selection.detour import selection_now
+from semnav.selection.ground_memory import GroundCosts
 from semnav.selection.keepout import KeepOutCells
 from semnav.selection.scoring import geometric_only, score_candidates, select
 from semnav.selection.switching import ExecutingPlan, Reevaluation, decide, reevaluate
@@ -54,14 +55,19 @@ def recost_plan(
     cfg: RootConfig,
     keep_out: KeepOutCells | None = None,
     sel: SelectionConfig | None = None,
+    ground: GroundCosts | None = None,
 ) -> Reevaluation | None:
-    """Sec. III-B.4: traversed waypoints keep their frozen terms; the rest are re-projected.
+    """Sec. III-B.4: traversed waypoints keep their frozen terms; the rest are re-projected (on
+    the terrain with `selection.terrain_placement`; unseen ones from the ground memory `ground`).
 
     `sel`: the selection settings to score with (default `cfg.selection`; see selection_now)."""
     if plan is None:
         return None
     sel = cfg.selection if sel is None else sel
-    re = reevaluate(plan, cimg_pose, camera, cost, goal_odom, sel, keep_out=keep_out)
+    re = reevaluate(
+        plan, cimg_pose, camera, cost, goal_odom, sel, keep_out=keep_out,
+        terrain=terrain_for(elev, cfg), ground=ground,
+    )  # fmt: skip
     if elev is not None and fmap is not None and not plan_still_feasible(re.plan, elev, fmap, cfg):
         re = replace(re, cost=math.inf, feasible=False, plan=replace(re.plan, cost=math.inf))
     return re
@@ -85,6 +91,7 @@ class GeneratorTask(Task):
         self.last_feasible = 0
         self.last_infeasible: dict[str, int] | None = None  # why none was feasible, last time so
         self.degraded_steps = 0  # steps scored with geometric costs only (a stale camera)
+        self.stuck_drops = 0  # plans dropped by a stuck turn (recovery.stuck_drops_plan)
         self._recovery_id = 0
         self._anchor: tuple[float, tuple[float, float]] | None = None  # (time, odom xy) for `_stuck`
 
@@ -127,18 +134,20 @@ class GeneratorTask(Task):
         if cimg_s is not None:
             cimg: CostImage = cimg_s.value
             ref_pose, cost, cseq, keep_out = cimg.pose, cimg.cost, cimg_s.seq, cimg.keep_out
+            ground = cimg.ground
         else:
             ref_pose, cost, cseq = obs.pose, flat_cost_image(self.camera.image_shape), 0
-            keep_out = None
+            keep_out = ground = None
         trajs_ref = ref_pose.to_base(trajs_odom)
-        goal_ref = ref_pose.to_base(obs.goal_odom)
+        goal_ref = ref_pose.to_base(obs.scoring_goal)
         scores = score_candidates(
-            trajs_ref, self.camera, cost, goal_ref, sel, keep_out=keep_out, frame=ref_pose
-        )
+            trajs_ref, self.camera, cost, goal_ref, sel, keep_out=keep_out, frame=ref_pose,
+            terrain=terrain_for(elev, cfg), ground=ground,
+        )  # fmt: skip
         total = np.where(feasible, scores.total, np.inf)
         best = select(scores.total, feasible)
         current = recost_plan(
-            plan, ref_pose, self.camera, cost, obs.goal_odom, elev, fmap, cfg, keep_out, sel
+            plan, ref_pose, self.camera, cost, obs.scoring_goal, elev, fmap, cfg, keep_out, sel, ground
         )
         decision = decide(current, trajs_ref, scores, best, ref_pose, sel)
         cands = CandidateSet(
@@ -173,8 +182,14 @@ class GeneratorTask(Task):
             )
             return
         if self._stuck(obs, now):
+            drop = self.cfg.recovery.stuck_drops_plan
+            if drop:  # the plan it was stuck on is not taken up again after the turn
+                self.stuck_drops += 1
+                self.board["plan"].write(None)
             self._request_recovery(obs, now)
-            self.log.warning("stuck: no progress along the plan, recovery", recoveries=self.recoveries)
+            self.log.warning(
+                "stuck: no progress along the plan, recovery", recoveries=self.recoveries, plan_dropped=drop
+            )
             return
         if decision.switched:
             self.switches += 1
@@ -213,4 +228,5 @@ class GeneratorTask(Task):
             "last_feasible": self.last_feasible,
             "last_infeasible": self.last_infeasible,
             "degraded_steps": self.degraded_steps,
+            "stuck_drops": self.stuck_drops,
         }

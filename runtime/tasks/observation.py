@@ -48,6 +48,7 @@ from semnav.geometry import (
 from semnav.gps_heading import GpsHeading
 from semnav.lidar_intake import IntakeReport, IntakeSettings, ground_warning, lidar_intake
 from semnav.messages import GpsFix, GpsGoal, Odometry, PointCloud
+from semnav.route import RouteFollower
 from semnav.selection.detour import DetourGuard
 from semnav.selection.elevation import build_elevation_map, carry_forward, scan_seen_s
 
@@ -86,6 +87,8 @@ class ObservationTask(Task):
             GpsHeading(g.gps_heading_window_m, g.gps_heading_min_travel_m) if g.gps_heading else None
         )
         self.detour = DetourGuard(cfg.selection.detour_budget_m)
+        self.route: RouteFollower | None = None  # the goal's route (semnav.route), when it has one
+        self._route_of: tuple[tuple[float, float], ...] | None = None
         self._next_history_t = -math.inf
         self.goal_reached = False
         self.empty_clouds = 0
@@ -116,7 +119,16 @@ class ObservationTask(Task):
             self.history.append((now, pose, odom.value.v_mps))
             self._next_history_t = now + self.cfg.model.history_dt_s - 1e-6
         prev = self.board["elevation"].value
-        return pose, new_cloud, list(self.history), self._goal_odom(pose), self._goal_key(), prev
+        return (
+            pose, new_cloud, list(self.history), self._goal_odom(pose), self._goal_key(), prev, self._goal_route(),
+        )  # fmt: skip
+
+    def _goal_route(self) -> tuple[tuple[float, float], ...] | None:
+        """The odometry-frame goal's route, when that goal is the active one and has one."""
+        if self._gps_goal_active():
+            return None
+        goal = self.board["goal"].value
+        return None if goal is None else goal.route
 
     def _add_cloud(self, cloud: PointCloud, pose: Pose2D, seq: int) -> None:
         T = self.frames.base_from(cloud.frame_id)  # the identity for a base frame
@@ -178,7 +190,7 @@ class ObservationTask(Task):
     def compute(self, inputs: Any, now: float) -> Any:
         if inputs is None:
             return None
-        pose, new_cloud, history, goal, goal_key, prev = inputs
+        pose, new_cloud, history, goal, goal_key, prev, route = inputs
         if new_cloud is not None:
             # In the worker: only this task's compute touches its cloud buffers (one worker per task).
             self._add_cloud(*new_cloud)
@@ -191,7 +203,8 @@ class ObservationTask(Task):
             detour = False
         else:
             detour = self.detour.update(goal_key, polar[0])
-        obs = Observation(pose, now, stack, states, goal, polar, len(stack.clouds), detour)
+        target = self._route_target(route, pose)
+        obs = Observation(pose, now, stack, states, goal, polar, len(stack.clouds), detour, target)
         elev = None
         if raw is not None:
             # The full newest scan (not the voxelised network input), moved to the current pose.
@@ -213,6 +226,20 @@ class ObservationTask(Task):
             omap = remember_obstacles(omap, scan_h, prev_om, now, ecfg.memory_s)
             elev = ElevationState(emap, omap, pose, now, seen)
         return obs, elev
+
+    def _route_target(
+        self, route: tuple[tuple[float, float], ...] | None, pose: Pose2D
+    ) -> tuple[float, float] | None:
+        """The route's look-ahead point from `pose` (a new route starts its follower afresh)."""
+        if route is None:
+            self.route, self._route_of = None, None
+            return None
+        if route is not self._route_of:
+            self.route = RouteFollower(route, self.cfg.selection.route_lookahead_m)
+            self._route_of = route
+        assert self.route is not None
+        t = self.route.update((pose.x_m, pose.y_m))
+        return float(t[0]), float(t[1])
 
     def _states(self, pose: Pose2D, history: list[tuple[float, Pose2D, float]]) -> np.ndarray:
         s = self.cfg.model.history_states
@@ -253,6 +280,7 @@ class ObservationTask(Task):
             "goal_reached": self.goal_reached,
             "detour": self.detour.engaged,
             "detours": self.detour.engagements,
+            "route_m": None if self.route is None else round(self.route.s_m, 1),  # the place along it
             **(
                 {"gps_heading_deg": round(math.degrees(self.heading.yaw_rad), 2)}
                 if self.heading is not None

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from runtime.slots import SlotBoard
-from runtime.state import CandidateSet, CostImage, ElevationState, Observation
+from runtime.state import CandidateSet, CostImage, ElevationState, Observation, terrain_for
 from runtime.task import Task
 from runtime.tasks.control import degraded_reason
 from runtime.tasks.generator import recost_plan
@@ -50,7 +50,7 @@ class ReevaluationTask(Task):
             return None  # a stale camera: no semantic term to re-cost with (the generator's step is)
         self._cost_seq = cimg_s.seq
         sel = selection_now(self.cfg.selection, obs.detour)
-        return cimg_s.value, plan, cands, self.board["elevation"].value, obs.goal_odom, plan, sel
+        return cimg_s.value, plan, cands, self.board["elevation"].value, obs.scoring_goal, plan, sel
 
     def compute(self, inputs: Any, now: float) -> Any:
         if inputs is None:
@@ -60,8 +60,9 @@ class ReevaluationTask(Task):
         elev: ElevationState | None
         fmap = footprint_max_map(elev.map, self.cfg.robot.footprint_m) if elev is not None else None
         current = recost_plan(
-            plan, cimg.pose, self.camera, cimg.cost, goal_odom, elev, fmap, self.cfg, cimg.keep_out, sel
-        )
+            plan, cimg.pose, self.camera, cimg.cost, goal_odom, elev, fmap, self.cfg, cimg.keep_out, sel,
+            cimg.ground,
+        )  # fmt: skip
         feasible = cands.feasible.copy()
         if fmap is not None and elev is not None and feasible.any():
             # The set was filtered on an older elevation map: what was out of sight then may block
@@ -82,6 +83,8 @@ class ReevaluationTask(Task):
             sel,
             keep_out=cimg.keep_out,
             frame=cimg.pose,
+            terrain=terrain_for(elev, self.cfg),
+            ground=cimg.ground,
         )
         best = select(scores.total, np.ones(len(ok), dtype=bool))
         decision = decide(current, trajs_ref, scores, best, cimg.pose, sel)

@@ -27,6 +27,7 @@ from semnav.camera import CameraModel
 from semnav.config.schema import RootConfig
 from semnav.geometry import Pose2D
 from semnav.perception.segmenter import Segmenter
+from semnav.selection.ground_memory import GroundMemory
 from semnav.selection.keepout import KeepOutTracker
 
 
@@ -58,6 +59,12 @@ class SegmentationTask(Task):
         self._segment_s: deque[float] = deque(maxlen=20)  # the latest frames' segmenter times
         self._warned_slow = False
         self.keep_out = KeepOutTracker(CameraModel.from_config(cfg.camera), cfg.selection)
+        sel = cfg.selection
+        self.ground = (
+            GroundMemory(CameraModel.from_config(cfg.camera), sel) if sel.ground_memory_s > 0 else None
+        )
+        self.terrain_placement = sel.terrain_placement
+        self.ground_cells = 0
         self.log.info("segmenter", backend=self.backend)
 
     def snapshot(self, now: float) -> Any:
@@ -69,19 +76,23 @@ class SegmentationTask(Task):
         gt = self.board["gt_classes"].value
         gt_arr = gt.classes if gt is not None else None
         at = self.poses.at(cam.value.stamp_s) if self.poses is not None else None
-        return cam.value.rgb, gt_arr, at or Pose2D(odom.x_m, odom.y_m, odom.yaw_rad), cam.seq
+        elev = self.board["elevation"].value if self.ground is not None and self.terrain_placement else None
+        return cam.value.rgb, gt_arr, at or Pose2D(odom.x_m, odom.y_m, odom.yaw_rad), cam.seq, elev
 
     def compute(self, inputs: Any, now: float) -> Any:
         if inputs is None:
             return None
-        rgb, gt, pose, seq = inputs
+        rgb, gt, pose, seq, elev = inputs
         t0 = self._timer() if self._timer is not None else 0.0
         res = self.segmenter.segment(rgb, gt)
         if self._timer is not None:
             self._segment_s.append(self._timer() - t0)
             self._warn_if_slow()
         cells = self.keep_out.update(res.probs, res.class_names, pose, now)
-        return CostImage(res.cost_image, pose, now, res.backend_name, seq, cells)
+        ground = None
+        if self.ground is not None:
+            ground = self.ground.update(res.cost_image, pose, now, elev.terrain if elev is not None else None)
+        return CostImage(res.cost_image, pose, now, res.backend_name, seq, cells, ground)
 
     def publish(self, outputs: Any, now: float) -> None:
         if outputs is None:
@@ -89,6 +100,7 @@ class SegmentationTask(Task):
         self.frames += 1
         self.keep_out_cells = len(outputs.keep_out)
         self.keep_out_frames += self.keep_out_cells > 0
+        self.ground_cells = 0 if outputs.ground is None else len(outputs.ground)
         # Stamp at publish time (the modelled/measured latency after capture).
         self.board["cost_image"].write(outputs)
 
@@ -126,4 +138,5 @@ class SegmentationTask(Task):
             "frames": self.frames,
             "keep_out_cells": self.keep_out_cells,  # remembered after the latest frame
             "keep_out_frames": self.keep_out_frames,  # frames after which any were remembered
+            "ground_cells": self.ground_cells,  # the ground cost memory's cells after the latest frame
         }

@@ -419,7 +419,7 @@ class CollisionConfig(Section):
 
 
 class ScorerConfig(Section):
-    name: Literal["semantic", "goal", "smoothness", "length"]
+    name: Literal["semantic", "goal", "progress", "smoothness", "length"]
     weight: float = 1.0
 
     @field_validator("weight")
@@ -448,7 +448,27 @@ class SelectionConfig(Section):
     occlusion_threshold: float = 2.0  # T_occ: a waypoint whose I_c > T_occ is occluded
     out_of_image_cost: float = Field(2.0, ge=0)  # waypoints behind the camera or off the image
     hysteresis: float = Field(0.5, ge=0)  # epsilon: switch only if J_new < J_curr - epsilon
+    # (ours) a margin that grows with the costs: switch only if J_new < J_curr - epsilon
+    # - hysteresis_rel |J_curr|; 0: the paper's absolute epsilon alone
+    hysteresis_rel: float = Field(0.0, ge=0, lt=1)
+    # (ours) a plan is finished once its last waypoint is within this distance of the robot, or all
+    # but its last waypoint are passed (a new best then replaces it); 0: only when every waypoint
+    # is passed, as before [m]
+    plan_finish_radius_m: float = Field(0.0, ge=0)
     policy: Literal["async", "fixf"] = "async"
+    # (ours) waypoints put on the elevation map's ground (each cell's lowest return; unknown cells
+    # on the plane through the known ones) before projection, in the generator and the
+    # re-evaluation alike; false: on z = 0 of the base frame
+    terrain_placement: bool = False
+    # (ours) ground cost memory (semnav/selection/ground_memory.py): the c_j of ground seen in the
+    # camera kept in an odometry-frame grid for ground_memory_s and read for waypoints now out of
+    # view; C_out only for ground not seen within that time. 0: off (C_out for every unseen one)
+    ground_memory_s: float = Field(0.0, ge=0)
+    ground_memory_cell_m: float = Field(0.5, gt=0)  # the memory's cell side [m]
+    ground_memory_range_m: float = Field(15.0, gt=0)  # ground farther from the camera is not kept [m]
+    # (ours) the "progress" scorer's goal: a route's look-ahead point this far along the route
+    # past the robot's nearest point on it (a route comes with the goal, semnav.route) [m]
+    route_lookahead_m: float = Field(15.0, gt=0)
     # Keep-out classes (this project's addition, semnav/selection/keepout.py): ground-level classes
     # the robot must not enter (holes, ditches, water). Their pixels are put on the ground and
     # remembered; a path segment (or its footprint's sides) that comes near one adds keep_out_cost
@@ -736,6 +756,9 @@ class RecoveryConfig(Section):
     # stuck_s (the local planner finds no admissible motion toward a plan the filter passes).
     stuck_s: float = Field(15.0, gt=0)
     stuck_distance_m: float = Field(0.3, ge=0)
+    # (ours) a stuck turn drops the plan it was stuck on (the next generator step selects afresh);
+    # false: the plan is kept and followed again after the turn
+    stuck_drops_plan: bool = False
 
 
 class GoalConfig(Section):

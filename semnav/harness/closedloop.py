@@ -9,6 +9,7 @@ the robot collides, or the time runs out.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -48,6 +49,7 @@ class EpisodeResult:
     odom_origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
     goal_xy: tuple[float, float] = (0.0, 0.0)
     collision_with: str | None = None  # what the (latest) collision was with: a class, "person", "world edge"
+    reevaluation_switches: int = 0  # of `switches`, those the re-evaluation made (Sec. III-B.4)
 
     def to_world(self, xy_odom: np.ndarray) -> np.ndarray:
         """(..., 2) odometry-frame points -> world frame."""
@@ -100,6 +102,7 @@ class ClosedLoop:
         record_commands: bool = False,
         camera_scale: float = 1.0,
         stall_s: float | None = None,
+        route_xy: Sequence[tuple[float, float]] | None = None,
     ):
         self.cfg = cfg
         self.clock = SimClock()
@@ -123,6 +126,10 @@ class ClosedLoop:
             else real
         )
         hz.update(sensor_hz or {})
+        route_odom = None
+        if route_xy is not None:  # world -> odometry frame; the last point is the goal itself
+            pts = Pose2D(*self.ep.sim.odom_origin()).to_base(np.asarray(route_xy, np.float64)[:-1])
+            route_odom = (*((float(a), float(b)) for a, b in pts), self.ep.goal_odom)
         self.sim_task = SimWorldTask(
             self.ep,
             self.rt.board,
@@ -140,6 +147,7 @@ class ClosedLoop:
             camera_scale=camera_scale,
             gps_hz=cfg.rates.inputs.gps.rate_hz if cfg.sim.odometry.gps else None,
             stall_s=stall_s,
+            route_odom=route_odom,
         )
         self.sched = SimScheduler(
             [self.sim_task, *self.rt.tasks], clock=self.clock, latency_mode=cfg.latency.mode
@@ -179,7 +187,7 @@ class ClosedLoop:
 
     def _collect(self) -> None:
         ps = self.rt.board["plan"].latest()
-        if ps is not None and ps.seq != self._seen_plan:
+        if ps is not None and ps.seq != self._seen_plan and ps.value is not None:
             self._seen_plan = ps.seq
             if not self.plans or not np.array_equal(self.plans[-1], ps.value.waypoints_odom):
                 self.plans.append(ps.value.waypoints_odom.copy())
@@ -215,6 +223,7 @@ class ClosedLoop:
             odom_origin=ep.sim.odom_origin(),
             goal_xy=ep.goal_xy,
             collision_with=ep.sim.collision_with,
+            reevaluation_switches=rt.reevaluation.switches if rt.reevaluation else 0,
         )
 
 
@@ -232,7 +241,7 @@ def run_episode(
     keep_candidates, record_commands, camera_scale (< 1 renders the simulated camera at that
     fraction of its resolution and upsamples it: cheaper, and the runtime still sees the
     configured camera), stall_s (stop once the robot has stayed within 2 m of an anchor this
-    long; None = never).
+    long; None = never), route_xy (a route to the goal, world frame, sent with the goal).
     """
     loop = ClosedLoop(cfg, world, start, goal_xy, **options)
     loop.run_to_end()

@@ -48,8 +48,10 @@ class SimWorldTask(Task):
         gps_hz: float | None = None,
         stall_s: float | None = None,
         stall_radius_m: float = STALL_RADIUS_M,
+        route_odom: tuple[tuple[float, float], ...] | None = None,
     ):
         super().__init__(rate_hz=physics_hz)
+        self.route_odom = route_odom  # a route to the goal sent with it (odometry frame), or None
         self.ep = episode
         self.board = board
         self.deliver = deliver
@@ -101,7 +103,7 @@ class SimWorldTask(Task):
             if self.gps:
                 self.deliver("gps_goal", GpsGoal(*latlon_from_enu(*self.ep.goal_xy, *SIM_ORIGIN_LATLON)))
             else:
-                self.deliver("goal", GoalPose(*self.ep.goal_odom))
+                self.deliver("goal", GoalPose(*self.ep.goal_odom, "odom", self.route_odom))
             self.goal_sent = True
         o = self.ep.odometry()
         due = {k: now >= self._next[k] - 1e-9 for k in self.periods}

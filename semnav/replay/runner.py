@@ -153,7 +153,7 @@ def replay(
     def collect() -> None:
         b = rt.board
         s = b["plan"].latest()
-        if s is not None and s.seq != seen["plan"]:
+        if s is not None and s.seq != seen["plan"] and s.value is not None:
             seen["plan"] = s.seq
             out.plan_t.append(s.stamp)
             out.plan_cost.append(float(s.value.cost))

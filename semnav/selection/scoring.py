@@ -33,7 +33,9 @@ from numpy.typing import ArrayLike, NDArray
 from semnav.camera import CameraModel
 from semnav.geometry import Pose2D
 from semnav.selection.elevation import ElevationMap
+from semnav.selection.ground_memory import GroundCosts
 from semnav.selection.keepout import KeepOutCells, keep_out_terms
+from semnav.selection.terrain import Terrain
 
 if TYPE_CHECKING:
     from semnav.config.schema import ScorerConfig, SelectionConfig
@@ -52,12 +54,23 @@ def _check_trajs(trajs_xy: ArrayLike, name: str = "trajectories") -> FloatArray:
     return t[..., :2]
 
 
-def place_on_ground(trajs_xy: ArrayLike, emap: ElevationMap | None, ground_z_m: float = 0.0) -> FloatArray:
+def place_on_ground(
+    trajs_xy: ArrayLike,
+    emap: ElevationMap | None,
+    ground_z_m: float = 0.0,
+    terrain: Terrain | None = None,
+    frame: Pose2D | None = None,
+) -> FloatArray:
     """(K, T, 2) base-frame waypoints -> (K, T, 3): z is the elevation map's height under each
-    waypoint where known, the ground plane (z = ``ground_z_m``) otherwise (Sec. III-B.3)."""
+    waypoint where known, the ground plane (z = ``ground_z_m``) otherwise (Sec. III-B.3).
+
+    With ``terrain`` (`selection.terrain_placement`) z is its ground height instead, the waypoints
+    being in the base frame of the odometry pose ``frame`` (None: the terrain map's own)."""
     xy = _check_trajs(trajs_xy)
     K, T, _ = xy.shape
-    if emap is None:
+    if terrain is not None:
+        z = terrain.heights(xy.reshape(-1, 2), frame).reshape(K, T)
+    elif emap is None:
         z = np.full((K, T), ground_z_m)
     else:
         z = emap.ground_height(xy.reshape(-1, 2), ground_z_m).reshape(K, T)
@@ -115,17 +128,39 @@ def sample_cost_image(
 # --------------------------------------------------------------------------------------------------
 # The paper's costs
 # --------------------------------------------------------------------------------------------------
-def semantic_terms(sampled_cost: ArrayLike, cfg: SelectionConfig) -> FloatArray:
+def semantic_terms(
+    sampled_cost: ArrayLike, cfg: SelectionConfig, remembered: ArrayLike | None = None
+) -> FloatArray:
     """Per-waypoint bracket of the semantic cost J(y') (Sec. III-B.3), (K, T), undiscounted.
 
     c_j = I_c(p_j) where I_c <= T_occ; C_u where I_c > T_occ (the occlusion mask u_j = 1);
     ``out_of_image_cost`` where the waypoint was not seen (NaN in ``sampled_cost``: behind the
-    camera, off the image, or a NaN cost pixel).
+    camera, off the image, or a NaN cost pixel), unless ``remembered`` (K, T) holds a c_j for it
+    (the ground cost memory; NaN where the ground was not seen).
     """
     c = np.asarray(sampled_cost, dtype=np.float64)
     occluded = c > cfg.occlusion_threshold  # NaN compares False
     terms = np.where(occluded, cfg.occlusion_cost, c)
-    return np.where(np.isnan(c), cfg.out_of_image_cost, terms)
+    unseen = cfg.out_of_image_cost
+    if remembered is not None:
+        r = np.asarray(remembered, dtype=np.float64)
+        unseen = np.where(np.isnan(r), cfg.out_of_image_cost, r)
+    return np.where(np.isnan(c), unseen, terms)
+
+
+def remembered_terms(
+    trajs_xy: FloatArray, sampled_cost: FloatArray, ground: GroundCosts | None, frame: Pose2D | None
+) -> FloatArray | None:
+    """(K, T) the ground cost memory's c_j under the waypoints not seen now (NaN elsewhere and where
+    the ground was not seen either); None without a memory."""
+    if ground is None or len(ground) == 0:
+        return None
+    unseen = np.isnan(sampled_cost)
+    if not unseen.any():
+        return None
+    out = np.full(sampled_cost.shape, np.nan)
+    out[unseen] = ground.lookup(trajs_xy[unseen], frame or Pose2D(0.0, 0.0, 0.0))
+    return out
 
 
 def discount_weights(n_waypoints: int, gamma: float) -> FloatArray:
@@ -215,6 +250,16 @@ def _score_goal(inp: ScoringInputs) -> FloatArray:
     return goal_cost(inp.trajs_xy, inp.goal_xy, c.alpha1, c.alpha2, inp.start_xy, c.goal_horizon_m)
 
 
+def _score_progress(inp: ScoringInputs) -> FloatArray:
+    """(ours, not in the paper; off by default) d(end, goal) - d(robot, goal) [m]: minus the
+    progress toward the goal (a route's look-ahead point), linear in metres at any range, where
+    alpha_1 log(1 + d) flattens (0.02 per metre at 200 m). The robot is the frame's origin for
+    every candidate and the re-costed plan alike, so both sides of a switch compare fairly."""
+    end = inp.trajs_xy[:, -1]
+    g = inp.goal_xy
+    return np.hypot(g[0] - end[:, 0], g[1] - end[:, 1]) - float(np.hypot(g[0], g[1]))
+
+
 def _score_smoothness(inp: ScoringInputs) -> FloatArray:
     """Total turning along the path from the start heading, sum |delta heading| / pi (not in the
     paper; off by default)."""
@@ -233,6 +278,7 @@ def _score_length(inp: ScoringInputs) -> FloatArray:
 SCORERS: dict[str, Scorer] = {
     "semantic": _score_semantic,
     "goal": _score_goal,
+    "progress": _score_progress,
     "smoothness": _score_smoothness,
     "length": _score_length,
 }
@@ -282,6 +328,8 @@ def score_candidates(
     emap: ElevationMap | None = None,
     keep_out: KeepOutCells | None = None,
     frame: Pose2D | None = None,
+    terrain: Terrain | None = None,
+    ground: GroundCosts | None = None,
 ) -> Scores:
     """Score all K candidates: ground placement, projection, J(y'), J_goal and the other scorers.
 
@@ -295,13 +343,18 @@ def score_candidates(
         keep_out: remembered keep-out cells (odometry frame); None: none.
         frame: the odometry pose whose base frame ``trajs_xy`` are in (None: the odometry frame);
             paths start at its origin.
+        terrain: ground heights to place the waypoints on (`selection.terrain_placement`; it
+            replaces ``emap``'s placement); None: ``emap`` or z = 0.
+        ground: remembered ground costs (`selection.ground_memory_s`) for waypoints out of view;
+            None: C_out for each.
     """
     xy = _check_trajs(trajs_xy)
     g = np.asarray(goal_xy, dtype=np.float64)
     if g.shape != (2,) or not np.all(np.isfinite(g)):
         raise ValueError(f"goal_xy: expected a finite shape (2,), got {g.shape} {g.tolist()}")
-    pixels = project_waypoints(place_on_ground(xy, emap), camera)
-    terms = semantic_terms(sample_cost_image(cost_img, pixels, camera.image_shape), cfg)
+    pixels = project_waypoints(place_on_ground(xy, emap, terrain=terrain, frame=frame), camera)
+    sampled = sample_cost_image(cost_img, pixels, camera.image_shape)
+    terms = semantic_terms(sampled, cfg, remembered_terms(xy, sampled, ground, frame))
     paths = np.concatenate([np.zeros((xy.shape[0], 1, 2)), xy], axis=1)  # (K, T+1, 2)
     extra = keep_out_terms(paths, keep_out, frame or Pose2D(0.0, 0.0, 0.0), cfg)
     if extra is not None:

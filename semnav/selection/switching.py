@@ -10,6 +10,7 @@ sides of the comparison are costed alike.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
@@ -20,6 +21,7 @@ from semnav.camera import CameraModel
 from semnav.geometry import Pose2D
 from semnav.selection.collision import FootprintMap, collision_filter
 from semnav.selection.elevation import ElevationMap
+from semnav.selection.ground_memory import GroundCosts
 from semnav.selection.keepout import KeepOutCells, keep_out_terms
 from semnav.selection.scoring import (
     Scores,
@@ -27,9 +29,11 @@ from semnav.selection.scoring import (
     combine,
     place_on_ground,
     project_waypoints,
+    remembered_terms,
     sample_cost_image,
     semantic_terms,
 )
+from semnav.selection.terrain import Terrain
 
 if TYPE_CHECKING:
     from semnav.config.schema import CollisionConfig, SelectionConfig
@@ -48,10 +52,12 @@ class ExecutingPlan:
     n_traversed: int = 0  # waypoints passed so far (never decreases)
     cost: float = float("inf")  # weighted total J at the last evaluation
     source_index: int = -1  # index in the candidate set it came from (for logs)
+    # its end reached or nearly (`selection.plan_finish_radius_m`, set by `reevaluate`)
+    ended: bool = False
 
     @property
     def finished(self) -> bool:
-        return self.n_traversed >= len(self.waypoints_odom)
+        return self.ended or self.n_traversed >= len(self.waypoints_odom)
 
     def waypoints_base(self, pose: Pose2D) -> FloatArray:
         """(T, 2) waypoints in the base frame of ``pose``."""
@@ -99,6 +105,19 @@ def traversed_count(plan: ExecutingPlan, pose: Pose2D) -> int:
     return max(plan.n_traversed, n)
 
 
+def plan_ended(plan: ExecutingPlan, n_traversed: int, pose: Pose2D, radius_m: float) -> bool:
+    """The plan's end is reached or nearly: every waypoint passed or, with a radius > 0
+    (`selection.plan_finish_radius_m`), all but the last passed or the last within the radius of
+    the robot (a local planner stalls short of a plan's last point)."""
+    T = len(plan.waypoints_odom)
+    if n_traversed >= T:
+        return True
+    if radius_m <= 0:
+        return False
+    end = plan.waypoints_odom[-1]
+    return n_traversed >= T - 1 or math.hypot(end[0] - pose.x_m, end[1] - pose.y_m) <= radius_m
+
+
 @dataclass(frozen=True)
 class Reevaluation:
     plan: ExecutingPlan  # with updated terms, n_traversed and cost
@@ -118,6 +137,8 @@ def reevaluate(
     fmap: FootprintMap | None = None,
     collision_cfg: CollisionConfig | None = None,
     keep_out: KeepOutCells | None = None,
+    terrain: Terrain | None = None,
+    ground: GroundCosts | None = None,
 ) -> Reevaluation:
     """Re-cost the executing plan on a new cost image (Sec. III-B.4).
 
@@ -127,14 +148,17 @@ def reevaluate(
     any feasible new candidate replaces it. ``emap`` (in the base frame of ``pose``) sets waypoint
     heights as in selection; ``keep_out`` adds the keep-out term to the re-read c_j as in
     `score_candidates` (segment n starts at the last traversed waypoint, or the plan's origin).
+    ``terrain`` and ``ground`` place the waypoints and cost the unseen ones as in
+    `score_candidates`. The plan is marked ended (`plan_ended`) when its end is reached or nearly.
     """
     n = traversed_count(plan, pose)
     wp = plan.waypoints_base(pose)  # (T, 2)
     terms = plan.terms.copy()
     if n < len(wp):
         ahead = wp[None, n:]  # (1, T - n, 2)
-        pixels = project_waypoints(place_on_ground(ahead, emap), camera)
-        terms[n:] = semantic_terms(sample_cost_image(cost_img, pixels, camera.image_shape), cfg)[0]
+        pixels = project_waypoints(place_on_ground(ahead, emap, terrain=terrain, frame=pose), camera)
+        sampled = sample_cost_image(cost_img, pixels, camera.image_shape)
+        terms[n:] = semantic_terms(sampled, cfg, remembered_terms(ahead, sampled, ground, pose))[0]
         start = wp[n - 1] if n > 0 else pose.to_base(plan.origin_odom)
         path = np.concatenate([start[None, None], ahead], axis=1)  # (1, T - n + 1, 2)
         extra = keep_out_terms(path, keep_out, pose, cfg)
@@ -153,12 +177,20 @@ def reevaluate(
     )
     total, by_name = combine(inp, cfg.scorers)
     cost = float(total[0]) if feasible else float("inf")
-    new_plan = replace(plan, terms=terms, n_traversed=n, cost=cost)
+    ended = plan.ended or plan_ended(plan, n, pose, cfg.plan_finish_radius_m)
+    new_plan = replace(plan, terms=terms, n_traversed=n, cost=cost, ended=ended)
     return Reevaluation(new_plan, cost, {k: float(v[0]) for k, v in by_name.items()}, feasible)
 
 
+def switch_margin(current_cost: float, cfg: SelectionConfig) -> float:
+    """How much cheaper a new plan must be: epsilon + ``hysteresis_rel`` |J(y_curr)| (ours: a margin
+    that scales with the costs; with ``hysteresis_rel`` 0, the paper's epsilon)."""
+    return cfg.hysteresis + cfg.hysteresis_rel * abs(current_cost)
+
+
 def should_switch(current_cost: float | None, new_cost: float, cfg: SelectionConfig) -> bool:
-    """The switch rule of Sec. III-B.4: J(y_new) < J(y_curr) - epsilon (``async``); always (``fixf``).
+    """The switch rule of Sec. III-B.4: J(y_new) < J(y_curr) - margin (``async``, `switch_margin`);
+    always (``fixf``).
 
     With no current plan (None), or one whose cost is not finite (it collides or is finished), a
     finite new cost always switches.
@@ -167,7 +199,7 @@ def should_switch(current_cost: float | None, new_cost: float, cfg: SelectionCon
         return False
     if cfg.policy == "fixf" or current_cost is None or not np.isfinite(current_cost):
         return True
-    return new_cost < current_cost - cfg.hysteresis
+    return new_cost < current_cost - switch_margin(current_cost, cfg)
 
 
 @dataclass(frozen=True)
