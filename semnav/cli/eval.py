@@ -142,6 +142,12 @@ def run(args: argparse.Namespace) -> int:
     agg = aggregate(records, [s.name for s in systems])
     summary = summary_json(agg, args.profile, args.seed)
     print(format_table(agg))
+    for name, row in agg.items():  # how well plans hold (issue 25); not in the paper's table
+        print(
+            f"{name}: plan switches per 100 m {row['switches_per_100m']:.1f} "
+            f"(re-evaluation {row['reeval_switches_per_100m']:.1f})",
+            file=sys.stderr,
+        )
     for r in records:
         if r.error:
             print(f"eval: {r.system} {r.route}#{r.repeat} failed: {r.error}", file=sys.stderr)

@@ -30,6 +30,17 @@ from semnav.sim.simulator import odom_origin_for
 F64 = NDArray[np.float64]
 
 
+def switch_rates(switches: int, reevaluation_switches: int, path_length_m: float) -> dict[str, float | int]:
+    """Plan switches per 100 m driven, all and the re-evaluation's (issue 25: how well a plan holds);
+    NaN for a path under 1 m."""
+    per = 100.0 / path_length_m if path_length_m >= 1.0 else float("nan")
+    return {
+        "reeval_switches": int(reevaluation_switches),
+        "switches_per_100m": switches * per,
+        "reeval_switches_per_100m": reevaluation_switches * per,
+    }
+
+
 class RecordingSource:
     """A candidate source that keeps (stamp, odom pose, (K, T, 2) base-frame trajectories) per call."""
 
@@ -186,7 +197,8 @@ def run_job(
         repeat=repeat,
         seed=seed,
         metrics=m.as_dict()
-        | {"switches": res.switches, "generator_steps": len(cands), "collision_with": res.collision_with},
+        | {"switches": res.switches, "generator_steps": len(cands), "collision_with": res.collision_with}
+        | switch_rates(res.switches, res.reevaluation_switches, m.path_length_m),
         reason=res.reason,
         wall_s=wall,
         path=np.concatenate([res.path[::step], res.path[-1:]]),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -132,6 +133,17 @@ def markdown_report(
             f"{100 * m['ept']:.1f} | {100 * m['ntr']:.1f} | {m['t_ratio']:.2f} | {m['recoveries']} | "
             f"{m['time_s']:.1f} | {f'= {e.same_as}' if e.same_as else f'{e.wall_s:.1f}'} |"
         )
+    lines += [
+        "",
+        "## Plan switches",
+        "",
+        "| system | switches / 100 m | of which re-evaluation |",
+        "|---|---|---|",
+    ]
+    lines += [
+        f"| {name} | {row.get('switches_per_100m', math.nan):.1f} | {row.get('reeval_switches_per_100m', math.nan):.1f} |"
+        for name, row in agg.items()
+    ]
     causes = collision_causes(records)
     if causes:
         lines += ["", "## What the collisions were with", "", "| system | collisions |", "|---|---|"]

@@ -227,6 +227,10 @@ def aggregate(records: Sequence[EpisodeRecord], systems: Sequence[str]) -> dict[
             row[col + "_std"] = float(v.std()) if v.size else math.nan
         row["timeouts"] = sum(bool(r.metrics["timeout"]) for r in ok)
         row["stalled"] = sum(bool(r.metrics.get("stalled", False)) for r in ok)
+        for key in ("switches_per_100m", "reeval_switches_per_100m"):  # not in the paper's table
+            v = np.array([float(r.metrics.get(key, math.nan)) for r in ok], dtype=np.float64)
+            v = v[np.isfinite(v)]
+            row[key] = float(v.mean()) if v.size else math.nan
         run = [r for r in ok if not r.same_as]  # a copy's wall time is its original's
         row["wall_s_mean"] = float(np.mean([r.wall_s for r in run])) if run else math.nan
         row["sim_s_mean"] = float(np.mean([r.metrics["time_s"] for r in ok])) if ok else math.nan
