@@ -42,6 +42,13 @@ def register(subparsers: Any) -> None:
         metavar=("MIN", "MAX"),
         help="reference route length range [m] (default 120 240)",
     )
+    p.add_argument(
+        "--route-set",
+        choices=["default", "walkway"],
+        default="default",
+        help="default: the protocol's routes; walkway: only routes whose reference path is at least 90 %% "
+        "on preferred cells (EPT also reported relative to the reference's own)",
+    )
     p.add_argument("--world-size", type=float, default=None, metavar="M", help="override the world side [m]")
     p.add_argument(
         "--timeout",
@@ -121,12 +128,19 @@ def run(args: argparse.Namespace) -> int:
     from semnav.eval.routes import make_routes
     from semnav.eval.runner import aggregate, format_table, make_jobs, run_jobs, summary_json
 
-    routes = make_routes(cfg, args.routes, args.profile, args.seed, tuple(args.route_length), args.world_size)
+    routes = make_routes(
+        cfg, args.routes, args.profile, args.seed, tuple(args.route_length), args.world_size,
+        route_set=args.route_set,
+    )  # fmt: skip
     jobs = make_jobs([s.name for s in systems], len(routes), args.episodes, args.seed)
     print(
         f"eval: {len(systems)} systems x {len(routes)} routes x {args.episodes} repeats = {len(jobs)} "
         f"episodes on {backend.describe()}; routes "
-        + ", ".join(f"{r.reference_length_m:.0f} m" for r in routes),
+        + ", ".join(
+            f"{r.reference_length_m:.0f} m"
+            + (f" ({r.reference_ept:.0%} preferred)" if args.route_set != "default" else "")
+            for r in routes
+        ),
         file=sys.stderr,
     )
     records = run_jobs(
@@ -145,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
     for name, row in agg.items():  # how well plans hold (issue 25); not in the paper's table
         print(
             f"{name}: plan switches per 100 m {row['switches_per_100m']:.1f} "
-            f"(re-evaluation {row['reeval_switches_per_100m']:.1f})",
+            f"(re-evaluation {row['reeval_switches_per_100m']:.1f}); EPT / reference EPT {row['ept_rel']:.2f}",
             file=sys.stderr,
         )
     for r in records:

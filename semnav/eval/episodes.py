@@ -198,7 +198,11 @@ def run_job(
         seed=seed,
         metrics=m.as_dict()
         | {"switches": res.switches, "generator_steps": len(cands), "collision_with": res.collision_with}
-        | switch_rates(res.switches, res.reevaluation_switches, m.path_length_m),
+        | switch_rates(res.switches, res.reevaluation_switches, m.path_length_m)
+        | {
+            "ept_reference": route.reference_ept,
+            "ept_rel": m.ept / route.reference_ept if route.reference_ept > 0 else math.nan,
+        },
         reason=res.reason,
         wall_s=wall,
         path=np.concatenate([res.path[::step], res.path[-1:]]),

@@ -135,13 +135,14 @@ def markdown_report(
         )
     lines += [
         "",
-        "## Plan switches",
+        "## Plan switches, EPT against the reference's",
         "",
-        "| system | switches / 100 m | of which re-evaluation |",
-        "|---|---|---|",
+        "| system | switches / 100 m | of which re-evaluation | EPT / reference EPT |",
+        "|---|---|---|---|",
     ]
     lines += [
-        f"| {name} | {row.get('switches_per_100m', math.nan):.1f} | {row.get('reeval_switches_per_100m', math.nan):.1f} |"
+        f"| {name} | {row.get('switches_per_100m', math.nan):.1f} | "
+        f"{row.get('reeval_switches_per_100m', math.nan):.1f} | {row.get('ept_rel', math.nan):.2f} |"
         for name, row in agg.items()
     ]
     causes = collision_causes(records)

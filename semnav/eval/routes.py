@@ -7,6 +7,11 @@ length x (1 + labels.cost_weight x class cost), strict cells inflated by labels.
 (`semnav.data.labels.CostGrid`, the same planner that makes the training labels). A route is kept
 only if its reference path is 120-240 m long. Everything is a pure function of (config, profile,
 seed, index).
+
+Route sets (`semnav eval --route-set`, `ROUTE_SETS`): ``default`` keeps every such route (the
+protocol of docs/EVAL.md); ``walkway`` keeps only routes whose reference path lies at least 90 %
+on preferred cells (by length, the reference's own EPT), the routes where a walkway leads to the
+goal and the question is whether the robot keeps to it.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ from numpy.typing import NDArray
 
 from semnav.config.schema import RootConfig, SimConfig
 from semnav.data.labels import CostGrid, pick_route_ends, plan_route
-from semnav.eval.metrics import path_length
+from semnav.eval.metrics import executed_path_traversability, path_length
 from semnav.sim.classes import ClassTable
 from semnav.sim.world import World
 from semnav.sim.worldgen import generate_world
@@ -30,6 +35,8 @@ F64 = NDArray[np.float64]
 #: Evaluation world seeds start here; training worlds use small seeds (datagen --seed 0.. --worlds N).
 EVAL_SEED_OFFSET = 1_000_000
 ROUTE_LENGTH_M = (120.0, 240.0)
+#: Route set -> the least share of the reference path on preferred cells (None: any).
+ROUTE_SETS: dict[str, float | None] = {"default": None, "walkway": 0.9}
 
 
 @dataclass(frozen=True)
@@ -41,6 +48,7 @@ class Route:
     start: tuple[float, float, float]  # x [m], y [m], yaw [rad] in the world frame
     goal_xy: tuple[float, float]
     reference: F64 = field(repr=False)  # (P, 2) world [m]
+    reference_ept: float = float("nan")  # the reference path's share on preferred cells (its EPT)
 
     @property
     def reference_length_m(self) -> float:
@@ -55,6 +63,7 @@ class Route:
             "start": [round(v, 3) for v in self.start],
             "goal_xy": [round(v, 3) for v in self.goal_xy],
             "reference_length_m": round(self.reference_length_m, 2),
+            "reference_ept": round(self.reference_ept, 4),
         }
 
 
@@ -104,8 +113,15 @@ def make_routes(
     routes_per_world: int = 1,
     max_tries: int = 40,
     edge_margin_m: float = 10.0,
+    route_set: str = "default",
 ) -> list[Route]:
-    """`n_routes` routes, `routes_per_world` per world; world k has seed EVAL_SEED_OFFSET + seed*1000 + k."""
+    """`n_routes` routes, `routes_per_world` per world; world k has seed EVAL_SEED_OFFSET + seed*1000 + k.
+
+    `route_set` (`ROUTE_SETS`): ``walkway`` keeps only routes whose reference is at least 90 % on
+    preferred cells (the default set's draws, the others skipped)."""
+    if route_set not in ROUTE_SETS:
+        raise ValueError(f"route set {route_set!r}: expected one of {sorted(ROUTE_SETS)}")
+    min_pref = ROUTE_SETS[route_set]
     if n_routes < 1:
         raise ValueError(f"need at least one route, got {n_routes}")
     lo, hi = length_m
@@ -136,6 +152,9 @@ def make_routes(
             ref = reference_path(cfg, world, a, b, grid)
             if ref is None or not lo <= path_length(ref) <= hi:
                 continue
+            ept = executed_path_traversability(ref, world, table)
+            if min_pref is not None and ept < min_pref:
+                continue
             ahead = ref[min(len(ref) - 1, 6)] - ref[0]  # initial heading along the reference
             yaw = math.atan2(ahead[1], ahead[0])
             routes.append(
@@ -147,6 +166,7 @@ def make_routes(
                     start=(float(a[0]), float(a[1]), yaw),
                     goal_xy=(float(b[0]), float(b[1])),
                     reference=ref,
+                    reference_ept=ept,
                 )
             )
             got += 1
@@ -154,5 +174,6 @@ def make_routes(
         if w > 10 * n_routes + 10:
             raise RuntimeError(
                 f"found only {len(routes)} of {n_routes} routes of {lo:g}-{hi:g} m in profile {profile!r}"
+                + ("" if min_pref is None else f" with {min_pref:.0%} of the reference on preferred cells")
             )
     return routes

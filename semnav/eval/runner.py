@@ -227,7 +227,8 @@ def aggregate(records: Sequence[EpisodeRecord], systems: Sequence[str]) -> dict[
             row[col + "_std"] = float(v.std()) if v.size else math.nan
         row["timeouts"] = sum(bool(r.metrics["timeout"]) for r in ok)
         row["stalled"] = sum(bool(r.metrics.get("stalled", False)) for r in ok)
-        for key in ("switches_per_100m", "reeval_switches_per_100m"):  # not in the paper's table
+        # not in the paper's table: plan switches, EPT relative to the reference path's own
+        for key in ("switches_per_100m", "reeval_switches_per_100m", "ept_rel"):
             v = np.array([float(r.metrics.get(key, math.nan)) for r in ok], dtype=np.float64)
             v = v[np.isfinite(v)]
             row[key] = float(v.mean()) if v.size else math.nan
