@@ -145,7 +145,10 @@ selection:
   ground_memory_s: 0.0        # (ours) c_j of ground seen kept this long for waypoints out of view; 0: C_out
   ground_memory_cell_m: 0.5   # ... the memory's cell side [m]
   ground_memory_range_m: 15.0 # ... ground farther from the camera is not kept [m]
-  route_lookahead_m: 15.0     # (ours) the progress scorer's goal on a route: this far past the robot's nearest point
+  route_lookahead_m: 15.0     # (ours) J_goal's and the progress scorer's point on a route: this far past the robot's place
+  visited_cell_m: 2.0         # (ours) the visited scorer's cells [m] (kept only with a visited scorer)
+  visited_memory_s: 600.0     # ... forgotten this long after the robot was last there [s]
+  visited_min_age_s: 30.0     # ... a waypoint counts in a cell visited at least this long ago [s]
   # keep-out classes (not in the paper): ground-level classes never to enter. Their pixels are put
   # on the ground and remembered; a path segment or its sides near one: c_j += keep_out_cost
   keep_out_classes: [hole]

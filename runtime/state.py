@@ -26,6 +26,7 @@ from semnav.selection.elevation import ElevationMap
 from semnav.selection.ground_memory import GroundCosts
 from semnav.selection.keepout import KeepOutCells
 from semnav.selection.terrain import Terrain
+from semnav.selection.visited import VisitedCells
 
 INPUTS = ("lidar", "camera", "odom", "gps")
 EVENTS = ("goal", "gps_goal", "camera_info", "gt_classes")
@@ -165,6 +166,7 @@ class Observation:
     detour: bool = False  # strayed past the detour budget: J_goal pulls harder (selection.detour)
     # the point the selection scores toward: a route's look-ahead point (semnav.route), else the goal
     target_odom: tuple[float, float] | None = None
+    visited: VisitedCells | None = None  # the places the robot has been (the `visited` scorer)
 
     @property
     def scoring_goal(self) -> tuple[float, float] | None:

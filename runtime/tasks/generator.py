@@ -31,6 +31,7 @@ from semnav.selection.ground_memory import GroundCosts
 from semnav.selection.keepout import KeepOutCells
 from semnav.selection.scoring import geometric_only, score_candidates, select
 from semnav.selection.switching import ExecutingPlan, Reevaluation, decide, reevaluate
+from semnav.selection.visited import VisitedCells
 
 
 def plan_still_feasible(
@@ -56,6 +57,7 @@ def recost_plan(
     keep_out: KeepOutCells | None = None,
     sel: SelectionConfig | None = None,
     ground: GroundCosts | None = None,
+    visited: VisitedCells | None = None,
 ) -> Reevaluation | None:
     """Sec. III-B.4: traversed waypoints keep their frozen terms; the rest are re-projected (on
     the terrain with `selection.terrain_placement`; unseen ones from the ground memory `ground`).
@@ -66,7 +68,7 @@ def recost_plan(
     sel = cfg.selection if sel is None else sel
     re = reevaluate(
         plan, cimg_pose, camera, cost, goal_odom, sel, keep_out=keep_out,
-        terrain=terrain_for(elev, cfg), ground=ground,
+        terrain=terrain_for(elev, cfg), ground=ground, visited=visited,
     )  # fmt: skip
     if elev is not None and fmap is not None and not plan_still_feasible(re.plan, elev, fmap, cfg):
         re = replace(re, cost=math.inf, feasible=False, plan=replace(re.plan, cost=math.inf))
@@ -142,13 +144,14 @@ class GeneratorTask(Task):
         goal_ref = ref_pose.to_base(obs.scoring_goal)
         scores = score_candidates(
             trajs_ref, self.camera, cost, goal_ref, sel, keep_out=keep_out, frame=ref_pose,
-            terrain=terrain_for(elev, cfg), ground=ground,
+            terrain=terrain_for(elev, cfg), ground=ground, visited=obs.visited,
         )  # fmt: skip
         total = np.where(feasible, scores.total, np.inf)
         best = select(scores.total, feasible)
         current = recost_plan(
-            plan, ref_pose, self.camera, cost, obs.scoring_goal, elev, fmap, cfg, keep_out, sel, ground
-        )
+            plan, ref_pose, self.camera, cost, obs.scoring_goal, elev, fmap, cfg, keep_out, sel, ground,
+            obs.visited,
+        )  # fmt: skip
         decision = decide(current, trajs_ref, scores, best, ref_pose, sel)
         cands = CandidateSet(
             trajs_odom,

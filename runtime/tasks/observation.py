@@ -51,6 +51,7 @@ from semnav.messages import GpsFix, GpsGoal, Odometry, PointCloud
 from semnav.route import RouteFollower
 from semnav.selection.detour import DetourGuard
 from semnav.selection.elevation import build_elevation_map, carry_forward, scan_seen_s
+from semnav.selection.visited import VisitedMemory
 
 
 def odom_pose(o: Odometry) -> Pose2D:
@@ -87,6 +88,9 @@ class ObservationTask(Task):
             GpsHeading(g.gps_heading_window_m, g.gps_heading_min_travel_m) if g.gps_heading else None
         )
         self.detour = DetourGuard(cfg.selection.detour_budget_m)
+        sel = cfg.selection
+        wants_visited = any(s.name == "visited" for s in sel.scorers)
+        self.visited = VisitedMemory(sel.visited_cell_m, sel.visited_memory_s) if wants_visited else None
         self.route: RouteFollower | None = None  # the goal's route (semnav.route), when it has one
         self._route_of: tuple[tuple[float, float], ...] | None = None
         self._next_history_t = -math.inf
@@ -204,7 +208,8 @@ class ObservationTask(Task):
         else:
             detour = self.detour.update(goal_key, polar[0])
         target = self._route_target(route, pose)
-        obs = Observation(pose, now, stack, states, goal, polar, len(stack.clouds), detour, target)
+        visited = self.visited.update(pose, now) if self.visited is not None else None
+        obs = Observation(pose, now, stack, states, goal, polar, len(stack.clouds), detour, target, visited)
         elev = None
         if raw is not None:
             # The full newest scan (not the voxelised network input), moved to the current pose.

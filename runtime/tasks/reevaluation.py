@@ -50,18 +50,27 @@ class ReevaluationTask(Task):
             return None  # a stale camera: no semantic term to re-cost with (the generator's step is)
         self._cost_seq = cimg_s.seq
         sel = selection_now(self.cfg.selection, obs.detour)
-        return cimg_s.value, plan, cands, self.board["elevation"].value, obs.scoring_goal, plan, sel
+        return (
+            cimg_s.value,
+            plan,
+            cands,
+            self.board["elevation"].value,
+            obs.scoring_goal,
+            plan,
+            sel,
+            obs.visited,
+        )
 
     def compute(self, inputs: Any, now: float) -> Any:
         if inputs is None:
             return None
-        cimg, plan, cands, elev, goal_odom, plan_in, sel = inputs
+        cimg, plan, cands, elev, goal_odom, plan_in, sel, visited = inputs
         cimg: CostImage
         elev: ElevationState | None
         fmap = footprint_max_map(elev.map, self.cfg.robot.footprint_m) if elev is not None else None
         current = recost_plan(
             plan, cimg.pose, self.camera, cimg.cost, goal_odom, elev, fmap, self.cfg, cimg.keep_out, sel,
-            cimg.ground,
+            cimg.ground, visited,
         )  # fmt: skip
         feasible = cands.feasible.copy()
         if fmap is not None and elev is not None and feasible.any():
@@ -85,6 +94,7 @@ class ReevaluationTask(Task):
             frame=cimg.pose,
             terrain=terrain_for(elev, self.cfg),
             ground=cimg.ground,
+            visited=visited,
         )
         best = select(scores.total, np.ones(len(ok), dtype=bool))
         decision = decide(current, trajs_ref, scores, best, cimg.pose, sel)

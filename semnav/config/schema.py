@@ -419,7 +419,7 @@ class CollisionConfig(Section):
 
 
 class ScorerConfig(Section):
-    name: Literal["semantic", "goal", "progress", "smoothness", "length"]
+    name: Literal["semantic", "goal", "progress", "visited", "smoothness", "length"]
     weight: float = 1.0
 
     @field_validator("weight")
@@ -469,6 +469,12 @@ class SelectionConfig(Section):
     # (ours) the "progress" scorer's goal: a route's look-ahead point this far along the route
     # past the robot's nearest point on it (a route comes with the goal, semnav.route) [m]
     route_lookahead_m: float = Field(15.0, gt=0)
+    # (ours) the "visited" scorer's memory (semnav/selection/visited.py): odometry-frame cells the
+    # robot stood in, forgotten visited_memory_s after; waypoints in cells visited at least
+    # visited_min_age_s ago count (kept only when the scorer is in the list)
+    visited_cell_m: float = Field(2.0, gt=0)
+    visited_memory_s: float = Field(600.0, gt=0)
+    visited_min_age_s: float = Field(30.0, ge=0)
     # Keep-out classes (this project's addition, semnav/selection/keepout.py): ground-level classes
     # the robot must not enter (holes, ditches, water). Their pixels are put on the ground and
     # remembered; a path segment (or its footprint's sides) that comes near one adds keep_out_cost

@@ -36,6 +36,7 @@ from semnav.selection.elevation import ElevationMap
 from semnav.selection.ground_memory import GroundCosts
 from semnav.selection.keepout import KeepOutCells, keep_out_terms
 from semnav.selection.terrain import Terrain
+from semnav.selection.visited import VisitedCells
 
 if TYPE_CHECKING:
     from semnav.config.schema import ScorerConfig, SelectionConfig
@@ -234,6 +235,8 @@ class ScoringInputs:
     cfg: SelectionConfig
     start_xy: FloatArray = field(default_factory=lambda: np.zeros(2))  # (2,) where the paths start
     start_yaw_rad: float = 0.0  # heading at the start (the robot's: 0 in its own base frame)
+    frame: Pose2D | None = None  # the odometry pose of the base frame (None: the odometry frame)
+    visited: VisitedCells | None = None  # the places the robot has been (the `visited` scorer)
 
 
 Scorer = Callable[[ScoringInputs], FloatArray]
@@ -260,6 +263,18 @@ def _score_progress(inp: ScoringInputs) -> FloatArray:
     return np.hypot(g[0] - end[:, 0], g[1] - end[:, 1]) - float(np.hypot(g[0], g[1]))
 
 
+def _score_visited(inp: ScoringInputs) -> FloatArray:
+    """(ours, not in the paper; off by default) sum_j gamma^j [waypoint j on ground the robot drove
+    over at least ``visited_min_age_s`` ago] (`semnav.selection.visited`): dead ends not re-entered."""
+    xy = inp.trajs_xy
+    K, T, _ = xy.shape
+    if inp.visited is None or len(inp.visited) == 0:
+        return np.zeros(K)
+    frame = inp.frame or Pose2D(0.0, 0.0, 0.0)
+    hit = inp.visited.visited(xy.reshape(-1, 2), frame, inp.cfg.visited_min_age_s).reshape(K, T)
+    return discounted_sum(hit.astype(np.float64), inp.cfg.gamma)
+
+
 def _score_smoothness(inp: ScoringInputs) -> FloatArray:
     """Total turning along the path from the start heading, sum |delta heading| / pi (not in the
     paper; off by default)."""
@@ -279,6 +294,7 @@ SCORERS: dict[str, Scorer] = {
     "semantic": _score_semantic,
     "goal": _score_goal,
     "progress": _score_progress,
+    "visited": _score_visited,
     "smoothness": _score_smoothness,
     "length": _score_length,
 }
@@ -330,6 +346,7 @@ def score_candidates(
     frame: Pose2D | None = None,
     terrain: Terrain | None = None,
     ground: GroundCosts | None = None,
+    visited: VisitedCells | None = None,
 ) -> Scores:
     """Score all K candidates: ground placement, projection, J(y'), J_goal and the other scorers.
 
@@ -347,6 +364,7 @@ def score_candidates(
             replaces ``emap``'s placement); None: ``emap`` or z = 0.
         ground: remembered ground costs (`selection.ground_memory_s`) for waypoints out of view;
             None: C_out for each.
+        visited: the places the robot has been, for the ``visited`` scorer (None: none).
     """
     xy = _check_trajs(trajs_xy)
     g = np.asarray(goal_xy, dtype=np.float64)
@@ -359,7 +377,7 @@ def score_candidates(
     extra = keep_out_terms(paths, keep_out, frame or Pose2D(0.0, 0.0, 0.0), cfg)
     if extra is not None:
         terms = terms + extra
-    inp = ScoringInputs(xy, g, terms, cfg)
+    inp = ScoringInputs(xy, g, terms, cfg, frame=frame, visited=visited)
     total, by_name = combine(inp, cfg.scorers)
     return Scores(total, by_name, terms, pixels)
 

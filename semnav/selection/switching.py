@@ -34,6 +34,7 @@ from semnav.selection.scoring import (
     semantic_terms,
 )
 from semnav.selection.terrain import Terrain
+from semnav.selection.visited import VisitedCells
 
 if TYPE_CHECKING:
     from semnav.config.schema import CollisionConfig, SelectionConfig
@@ -139,6 +140,7 @@ def reevaluate(
     keep_out: KeepOutCells | None = None,
     terrain: Terrain | None = None,
     ground: GroundCosts | None = None,
+    visited: VisitedCells | None = None,
 ) -> Reevaluation:
     """Re-cost the executing plan on a new cost image (Sec. III-B.4).
 
@@ -174,6 +176,8 @@ def reevaluate(
         cfg=cfg,
         start_xy=pose.to_base(plan.origin_odom),
         start_yaw_rad=float(plan.origin_yaw_rad - pose.yaw_rad),
+        frame=pose,
+        visited=visited,
     )
     total, by_name = combine(inp, cfg.scorers)
     cost = float(total[0]) if feasible else float("inf")

@@ -177,3 +177,31 @@ def test_route_follower_moves_along_and_does_not_skip_a_fold() -> None:
     np.testing.assert_allclose(r.update((15.0, 4.0)), [10.0, 4.0])
     np.testing.assert_allclose(r.update((10.0, 4.0)), [5.0, 4.0])
     np.testing.assert_allclose(r.update((1.0, 4.0)), [0.0, 4.0])  # the end, clamped
+
+
+def test_visited_scorer_prices_ground_driven_over_a_while_ago() -> None:
+    from semnav.selection.visited import VisitedMemory
+
+    mem = VisitedMemory(cell_m=2.0, memory_s=600.0)
+    # Into a dead end along +x to 20 m and back out to the start, 1 m/s.
+    t = 0.0
+    for x in [*np.arange(0.0, 20.0, 0.5), *np.arange(20.0, -0.1, -0.5)]:
+        cells = mem.update(Pose2D(float(x), 0.0, 0.0), t)
+        t += 0.5
+    assert len(cells) == 11  # x = 0..20 m
+    here = Pose2D(0.0, 0.0, math.pi / 2)  # back at the start, facing +y
+    trajs = np.zeros((2, 6, 2))
+    trajs[0] = here.to_base(np.column_stack([np.arange(3.0, 15.0, 2.0), np.zeros(6)]))  # back in
+    trajs[1] = np.column_stack([np.arange(3.0, 15.0, 2.0), np.zeros(6)])  # somewhere new (+y)
+    scorers = [ScorerConfig(name="goal"), ScorerConfig(name="visited", weight=2.0)]
+    sel = SEL.model_copy(update={"scorers": scorers, "visited_min_age_s": 5.0})
+    img = np.zeros((H, W), np.float32)
+    goal = here.to_base(np.array([[40.0, 0.0]]))[0]  # the goal beyond the dead end's wall
+    sc = score_candidates(trajs, CAM, img, goal, sel, frame=here, visited=cells)
+    assert sc.cost("visited")[0] > 1.0 and sc.cost("visited")[1] == 0.0
+    none = score_candidates(trajs, CAM, img, goal, sel, frame=here)
+    assert none.total[0] < none.total[1]  # without the memory the dead end wins on the goal term
+    assert sc.total[0] > sc.total[1]
+    # The trail just driven (younger than visited_min_age_s) is not held against a candidate.
+    young = sel.model_copy(update={"visited_min_age_s": 1e3})
+    assert score_candidates(trajs, CAM, img, goal, young, frame=here, visited=cells).cost("visited")[0] == 0.0
