@@ -150,13 +150,24 @@ def semantic_terms(
 
 
 def remembered_terms(
-    trajs_xy: FloatArray, sampled_cost: FloatArray, ground: GroundCosts | None, frame: Pose2D | None
+    trajs_xy: FloatArray,
+    sampled_cost: FloatArray,
+    ground: GroundCosts | None,
+    frame: Pose2D | None,
+    pixels: WaypointPixels | None = None,
 ) -> FloatArray | None:
     """(K, T) the ground cost memory's c_j under the waypoints not seen now (NaN elsewhere and where
-    the ground was not seen either); None without a memory."""
+    the ground was not seen either); None without a memory.
+
+    With ``pixels``, only waypoints in front of the camera but off the image read the memory (a
+    walkway turned onto, now to the side); those behind the camera keep C_out: the ground the robot
+    has just driven over is in the memory too, and priced at its own cost a candidate that turns
+    back along it would be as cheap as one ahead."""
     if ground is None or len(ground) == 0:
         return None
     unseen = np.isnan(sampled_cost)
+    if pixels is not None:
+        unseen &= pixels.outside_image
     if not unseen.any():
         return None
     out = np.full(sampled_cost.shape, np.nan)
@@ -372,7 +383,7 @@ def score_candidates(
         raise ValueError(f"goal_xy: expected a finite shape (2,), got {g.shape} {g.tolist()}")
     pixels = project_waypoints(place_on_ground(xy, emap, terrain=terrain, frame=frame), camera)
     sampled = sample_cost_image(cost_img, pixels, camera.image_shape)
-    terms = semantic_terms(sampled, cfg, remembered_terms(xy, sampled, ground, frame))
+    terms = semantic_terms(sampled, cfg, remembered_terms(xy, sampled, ground, frame, pixels))
     paths = np.concatenate([np.zeros((xy.shape[0], 1, 2)), xy], axis=1)  # (K, T+1, 2)
     extra = keep_out_terms(paths, keep_out, frame or Pose2D(0.0, 0.0, 0.0), cfg)
     if extra is not None:

@@ -160,7 +160,7 @@ def reevaluate(
         ahead = wp[None, n:]  # (1, T - n, 2)
         pixels = project_waypoints(place_on_ground(ahead, emap, terrain=terrain, frame=pose), camera)
         sampled = sample_cost_image(cost_img, pixels, camera.image_shape)
-        terms[n:] = semantic_terms(sampled, cfg, remembered_terms(ahead, sampled, ground, pose))[0]
+        terms[n:] = semantic_terms(sampled, cfg, remembered_terms(ahead, sampled, ground, pose, pixels))[0]
         start = wp[n - 1] if n > 0 else pose.to_base(plan.origin_odom)
         path = np.concatenate([start[None, None], ahead], axis=1)  # (1, T - n + 1, 2)
         extra = keep_out_terms(path, keep_out, pose, cfg)
@@ -186,15 +186,20 @@ def reevaluate(
     return Reevaluation(new_plan, cost, {k: float(v[0]) for k, v in by_name.items()}, feasible)
 
 
-def switch_margin(current_cost: float, cfg: SelectionConfig) -> float:
-    """How much cheaper a new plan must be: epsilon + ``hysteresis_rel`` |J(y_curr)| (ours: a margin
-    that scales with the costs; with ``hysteresis_rel`` 0, the paper's epsilon)."""
-    return cfg.hysteresis + cfg.hysteresis_rel * abs(current_cost)
+def switch_margin(scale: float, cfg: SelectionConfig) -> float:
+    """How much cheaper a new plan must be: epsilon + ``hysteresis_rel`` |scale| (ours: a margin that
+    grows with the costs; with ``hysteresis_rel`` 0, the paper's epsilon). `decide` passes the
+    current plan's semantic cost J(y') as the scale: the total also holds alpha_1 log(1 + d),
+    ~20 at 150 m from the goal, and a share of that held every plan (a first try measured it:
+    no re-evaluation switch in a whole episode, which stalled)."""
+    return cfg.hysteresis + cfg.hysteresis_rel * abs(scale)
 
 
-def should_switch(current_cost: float | None, new_cost: float, cfg: SelectionConfig) -> bool:
-    """The switch rule of Sec. III-B.4: J(y_new) < J(y_curr) - margin (``async``, `switch_margin`);
-    always (``fixf``).
+def should_switch(
+    current_cost: float | None, new_cost: float, cfg: SelectionConfig, scale: float | None = None
+) -> bool:
+    """The switch rule of Sec. III-B.4: J(y_new) < J(y_curr) - margin (``async``, `switch_margin`
+    of ``scale``, by default J(y_curr)); always (``fixf``).
 
     With no current plan (None), or one whose cost is not finite (it collides or is finished), a
     finite new cost always switches.
@@ -203,7 +208,8 @@ def should_switch(current_cost: float | None, new_cost: float, cfg: SelectionCon
         return False
     if cfg.policy == "fixf" or current_cost is None or not np.isfinite(current_cost):
         return True
-    return new_cost < current_cost - switch_margin(current_cost, cfg)
+    s = current_cost if scale is None or not np.isfinite(scale) else scale
+    return new_cost < current_cost - switch_margin(s, cfg)
 
 
 @dataclass(frozen=True)
@@ -234,7 +240,8 @@ def decide(
     if best is None:
         return PlanDecision(keep, False, float("inf"), cur_cost)
     new_cost = float(scores.total[best])
-    if keep is not None and not should_switch(cur_cost, new_cost, cfg):
+    scale = None if current is None else current.by_scorer.get("semantic")
+    if keep is not None and not should_switch(cur_cost, new_cost, cfg, scale):
         return PlanDecision(keep, False, new_cost, cur_cost)
     trajs = np.asarray(candidates_base, dtype=np.float64)
     plan = plan_from_candidate(trajs[best], pose, scores.semantic_terms[best], new_cost, best)

@@ -86,18 +86,26 @@ def test_ground_cost_memory_costs_seen_ground_out_of_view_and_c_out_the_rest() -
     img = np.full((H, W), 0.0, np.float32)  # pavement everywhere the camera looks
     pose0 = Pose2D(0.0, 0.0, 0.0)
     mem.update(img, pose0, 0.0)
-    # Turned 90 deg left at the same place: ground ahead of pose0 is now to the right, off the image.
-    pose1 = Pose2D(0.0, 0.0, math.pi / 2)
+    # Turned 60 deg left at the same place: ground ahead of pose0 is now to the right, off the image
+    # (the field of view is 90 deg), in front of the camera.
+    pose1 = Pose2D(0.0, 0.0, math.pi / 3)
     ground = mem.update(np.full((H, W), 1.0, np.float32), pose1, 1.0)
-    seen_before = pose1.to_base(np.array([[6.0, 0.0], [9.0, 1.0]]))  # pose0's forward ground
+    seen_before = pose1.to_base(np.array([[6.0, 0.0], [9.0, 0.5]]))  # pose0's forward ground
     never_seen = pose1.to_base(np.array([[-6.0, 0.0], [-9.0, 1.0]]))  # behind both views
     traj = np.stack([seen_before, never_seen])  # (2, 2, 2)
     goal = np.array([0.0, 30.0])
     paper = score_candidates(traj, CAM, img, goal, sel, frame=pose1)
     mem_sc = score_candidates(traj, CAM, img, goal, sel, frame=pose1, ground=ground)
+    assert paper.pixels is not None and paper.pixels.outside_image[0].all()
     np.testing.assert_array_equal(paper.semantic_terms, 2.0)  # C_out for every unseen waypoint
     np.testing.assert_array_equal(mem_sc.semantic_terms[0], 0.0)  # remembered pavement
     np.testing.assert_array_equal(mem_sc.semantic_terms[1], 2.0)  # never seen: C_out
+    # Seen, but behind the camera now (the way back): C_out, or turning back would look cheap.
+    pose2 = Pose2D(0.0, 0.0, math.pi)
+    way_back = pose2.to_base(np.array([[6.0, 0.0], [9.0, 0.5]]))[None]
+    back = score_candidates(way_back, CAM, img, goal, sel, frame=pose2, ground=ground)
+    assert back.pixels is not None and back.pixels.behind_camera.all()
+    np.testing.assert_array_equal(back.semantic_terms, 2.0)
     # Expired after ground_memory_s.
     later = mem.update(np.full((H, W), 1.0, np.float32), pose1, 7.0)
     np.testing.assert_array_equal(np.isnan(later.lookup(seen_before, pose1)), True)
@@ -112,6 +120,9 @@ def test_relative_margin_holds_a_plan_against_small_gains_at_large_costs() -> No
     assert should_switch(20.0, 17.0, rel)
     assert should_switch(None, 17.0, rel) and should_switch(math.inf, 17.0, rel)
     assert not should_switch(2.0, 1.4, rel)  # epsilon 0.5 + 0.2
+    # `decide` scales the margin by the plan's semantic cost, not by the total (which holds
+    # alpha_1 log(1 + d), ~20 at 150 m from the goal): 20 -> 19 with J(y') 2 switches.
+    assert should_switch(20.0, 19.0, rel, scale=2.0)
 
 
 def _straight_plan() -> tuple:
