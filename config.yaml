@@ -138,7 +138,7 @@ selection:
   occlusion_threshold: 2.0
   out_of_image_cost: 2.0
   hysteresis: 0.5
-  hysteresis_rel: 0.0         # (ours) margin also this share of the plan's semantic J(y'); 0: epsilon alone (paper)
+  hysteresis_rel: 0.0         # (ours) margin also this share of the cheaper plan's semantic J(y'); 0: epsilon alone (paper)
   plan_finish_radius_m: 0.0   # (ours) finished with the last waypoint this near or all but it passed; 0: all passed
   policy: async
   terrain_placement: false    # (ours) waypoints on the elevation map's ground before projection; false: z = 0

@@ -449,7 +449,8 @@ class SelectionConfig(Section):
     out_of_image_cost: float = Field(2.0, ge=0)  # waypoints behind the camera or off the image
     hysteresis: float = Field(0.5, ge=0)  # epsilon: switch only if J_new < J_curr - epsilon
     # (ours) a margin that grows with the costs: switch only if J_new < J_curr - epsilon
-    # - hysteresis_rel J'(y_curr), the current plan's semantic cost; 0: the paper's epsilon alone
+    # - hysteresis_rel min(J'(y_curr), J'(y_new)), the cheaper plan's semantic cost; 0: the paper's
+    # epsilon alone
     hysteresis_rel: float = Field(0.0, ge=0, lt=1)
     # (ours) a plan is finished once its last waypoint is within this distance of the robot, or all
     # but its last waypoint are passed (a new best then replaces it); 0: only when every waypoint

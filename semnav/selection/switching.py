@@ -189,9 +189,11 @@ def reevaluate(
 def switch_margin(scale: float, cfg: SelectionConfig) -> float:
     """How much cheaper a new plan must be: epsilon + ``hysteresis_rel`` |scale| (ours: a margin that
     grows with the costs; with ``hysteresis_rel`` 0, the paper's epsilon). `decide` passes the
-    current plan's semantic cost J(y') as the scale: the total also holds alpha_1 log(1 + d),
-    ~20 at 150 m from the goal, and a share of that held every plan (a first try measured it:
-    no re-evaluation switch in a whole episode, which stalled)."""
+    smaller of the two plans' semantic costs J(y') as the scale: between two grass paths, whose
+    J(y') differ by the noise of a few pixels, a plan holds; from grass to pavement it does not
+    (a first try scaled by the current plan's J(y') held grass plans: EPT 8 % on a walkway
+    route). Not the total: it holds alpha_1 log(1 + d), ~20 at 150 m from the goal, and a share
+    of that held every plan (no re-evaluation switch in an episode, which stalled)."""
     return cfg.hysteresis + cfg.hysteresis_rel * abs(scale)
 
 
@@ -240,7 +242,9 @@ def decide(
     if best is None:
         return PlanDecision(keep, False, float("inf"), cur_cost)
     new_cost = float(scores.total[best])
-    scale = None if current is None else current.by_scorer.get("semantic")
+    scale = None
+    if current is not None and "semantic" in current.by_scorer:
+        scale = min(current.by_scorer["semantic"], float(scores.cost("semantic")[best]))
     if keep is not None and not should_switch(cur_cost, new_cost, cfg, scale):
         return PlanDecision(keep, False, new_cost, cur_cost)
     trajs = np.asarray(candidates_base, dtype=np.float64)

@@ -216,3 +216,26 @@ def test_visited_scorer_prices_ground_driven_over_a_while_ago() -> None:
     # The trail just driven (younger than visited_min_age_s) is not held against a candidate.
     young = sel.model_copy(update={"visited_min_age_s": 1e3})
     assert score_candidates(trajs, CAM, img, goal, young, frame=here, visited=cells).cost("visited")[0] == 0.0
+
+
+def test_decide_holds_between_grass_plans_and_leaves_grass_for_pavement() -> None:
+    from semnav.selection.scoring import Scores
+    from semnav.selection.switching import decide
+
+    pose = Pose2D(0.0, 0.0, 0.0)
+    traj = np.column_stack([np.arange(2.0, 14.0), np.zeros(12)])
+    grass = np.full((H, W), 2.0, np.float32)
+    plan = plan_from_candidate(traj, pose, np.full(12, 2.0), 0.0)
+    cur = reevaluate(plan, pose, CAM, grass, (30.0, 5.0), SEL)
+    j_sem = cur.by_scorer["semantic"]
+    assert j_sem > 6.0  # twelve grass waypoints
+
+    def one(total: float, semantic: float) -> Scores:
+        return Scores(np.array([total]), {"semantic": np.array([semantic])}, np.zeros((1, 12)))
+
+    rel = SEL.model_copy(update={"hysteresis_rel": 0.25})
+    other_grass = one(cur.cost - 1.0, j_sem - 1.0)  # 1 cheaper: a few pixels of noise on grass
+    pavement = one(cur.cost - 1.0, 0.2)
+    assert decide(cur, traj[None], other_grass, 0, pose, SEL).switched  # the paper's epsilon 0.5
+    assert not decide(cur, traj[None], other_grass, 0, pose, rel).switched  # margin 0.5 + 0.25 x 5.5
+    assert decide(cur, traj[None], pavement, 0, pose, rel).switched  # margin 0.5 + 0.25 x 0.2
