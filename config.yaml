@@ -142,7 +142,7 @@ selection:
   plan_finish_radius_m: 0.0   # (ours) finished with the last waypoint this near or all but it passed; 0: all passed
   policy: async
   terrain_placement: false    # (ours) waypoints on the elevation map's ground before projection; false: z = 0
-  ground_memory_s: 0.0        # (ours) c_j of ground seen kept this long for waypoints out of view; 0: C_out
+  ground_memory_s: 0.0        # (ours) c_j of ground seen kept this long, for waypoints in front but off the image; 0: C_out
   ground_memory_cell_m: 0.5   # ... the memory's cell side [m]
   ground_memory_range_m: 15.0 # ... ground farther from the camera is not kept [m]
   route_lookahead_m: 15.0     # (ours) J_goal's and the progress scorer's point on a route: this far past the robot's place
@@ -159,6 +159,8 @@ selection:
   keep_out_memory_s: 10.0     # forgotten this long after last seen [s]
   keep_out_min_frames: 2      # a cell counts once seen in this many frames
   keep_out_range_m: 10.0      # keep-out pixels farther on the ground are ignored [m]
+  # semantic (J(y')), goal (J_goal); ours, off: progress (metres toward the goal or a route's point,
+  # e.g. weight 0.5), visited (ground driven over a while ago, e.g. weight 2), smoothness, length
   scorers:
   - name: semantic
     weight: 1.0

@@ -462,8 +462,8 @@ class SelectionConfig(Section):
     # re-evaluation alike; false: on z = 0 of the base frame
     terrain_placement: bool = False
     # (ours) ground cost memory (semnav/selection/ground_memory.py): the c_j of ground seen in the
-    # camera kept in an odometry-frame grid for ground_memory_s and read for waypoints now out of
-    # view; C_out only for ground not seen within that time. 0: off (C_out for every unseen one)
+    # camera kept in an odometry-frame grid for ground_memory_s and read for waypoints now in front
+    # of the camera but off the image; C_out for the rest. 0: off (C_out for every unseen one)
     ground_memory_s: float = Field(0.0, ge=0)
     ground_memory_cell_m: float = Field(0.5, gt=0)  # the memory's cell side [m]
     ground_memory_range_m: float = Field(15.0, gt=0)  # ground farther from the camera is not kept [m]
