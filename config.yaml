@@ -141,7 +141,17 @@ selection:
   occlusion_threshold: 2.0
   out_of_image_cost: 2.0
   hysteresis: 0.5
+  hysteresis_rel: 0.0         # (ours) margin also this share of the cheaper plan's semantic J(y'); 0: epsilon alone (paper)
+  plan_finish_radius_m: 0.0   # (ours) finished with the last waypoint this near or all but it passed; 0: all passed
   policy: async
+  terrain_placement: false    # (ours) waypoints on the elevation map's ground before projection; false: z = 0
+  ground_memory_s: 0.0        # (ours) c_j of ground seen kept this long, for waypoints in front but off the image; 0: C_out
+  ground_memory_cell_m: 0.5   # ... the memory's cell side [m]
+  ground_memory_range_m: 15.0 # ... ground farther from the camera is not kept [m]
+  route_lookahead_m: 15.0     # (ours) J_goal's and the progress scorer's point on a route: this far past the robot's place
+  visited_cell_m: 2.0         # (ours) the visited scorer's cells [m] (kept only with a visited scorer)
+  visited_memory_s: 600.0     # ... forgotten this long after the robot was last there [s]
+  visited_min_age_s: 30.0     # ... a waypoint counts in a cell visited at least this long ago [s]
   # keep-out classes (not in the paper): ground-level classes never to enter. Their pixels are put
   # on the ground and remembered; a path segment or its sides near one: c_j += keep_out_cost
   keep_out_classes: [hole]
@@ -152,6 +162,8 @@ selection:
   keep_out_memory_s: 10.0     # forgotten this long after last seen [s]
   keep_out_min_frames: 2      # a cell counts once seen in this many frames
   keep_out_range_m: 10.0      # keep-out pixels farther on the ground are ignored [m]
+  # semantic (J(y')), goal (J_goal); ours, off: progress (metres toward the goal or a route's point,
+  # e.g. weight 0.5), visited (ground driven over a while ago, e.g. weight 2), smoothness, length
   scorers:
   - name: semantic
     weight: 1.0
@@ -322,6 +334,7 @@ recovery:
   yaw_rate_radps: 0.6
   stuck_s: 15.0               # also turn when a followed plan moved the robot < stuck_distance_m in this long
   stuck_distance_m: 0.3
+  stuck_drops_plan: false     # (ours) a stuck turn drops the plan; false: the plan is followed again after it
 
 goal:
   tolerance_m: 1.5

@@ -423,6 +423,7 @@ class Soak:
         # Start from normal operation: on a slow host the camera (the mock renders it) may itself
         # fall behind its staleness limit, and a degraded state before the fault measures nothing.
         normal_before = self.wait(lambda: self.status().get("operation") == "normal", 30.0, 0.2)
+        inputs0 = self.status().get("counts", {}).get("inputs", {})
         t_mute = time.monotonic()
         self.fault(mute=["camera"])
         try:
@@ -435,13 +436,20 @@ class Soak:
         finally:
             self.fault()
         back = self.wait(lambda: self.status().get("operation") == "normal", limit + status_period + 15, 0.2)
+        # What the runtime refused of the camera meanwhile (e.g. stamps older than
+        # frames.stamp_tolerance_s from a mock too slow to render): why it did not come back.
+        refused = _delta(
+            _rejected(self.status().get("counts", {}).get("inputs", {}), "camera"),
+            _rejected(inputs0, "camera"),
+        )
         bound = limit + status_period + 0.5
         self.row(
             1, "stale camera degrades, does not stop",
             ("" if normal_before else "normal operation never reached before the fault (camera slower "
              "than its staleness limit on this host); ")
             + f"'degraded' in status {t_deg - t_mute:.2f} s after the last frame; still driving at "
-            f"{moving:.2f} m/s; normal again: {bool(back)}",
+            f"{moving:.2f} m/s; normal again: {bool(back)}"
+            + ("" if back else f" (camera refused meanwhile: {refused or 'nothing'})"),
             f"<= {bound:.1f} s ({limit:g} s + status period {status_period:g} s + 0.5 s), v > 0",
             bool(normal_before) and bool(degraded) and t_deg - t_mute <= bound and moving > 0.05 and bool(back),
             "tests/runtime/test_faults.py::test_stale_camera_degrades_without_stopping_and_recovers",
