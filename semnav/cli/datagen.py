@@ -146,6 +146,32 @@ def _from_recordings(cfg: Any, args: argparse.Namespace) -> int:
             f"labels vs ground truth over {q['samples']} samples (end points within {q['tolerance_m']} m): "
             f"recall {q['endpoint_recall']:.3f}, precision {q['endpoint_precision']:.3f}, F1 {q['endpoint_f1']:.3f}; "
             f"waypoints on preferred cells: recorded {q['preferred_share_recorded']:.3f}, "
-            f"ground truth {q['preferred_share_ground_truth']:.3f}"
+            f"ground truth {q['preferred_share_ground_truth']:.3f}; recorded end points off the world "
+            f"{q['recorded_ends_off_world']:.3f}"
         )
+        _print_decomposition(q)
     return 0
+
+
+def _print_decomposition(q: dict[str, Any]) -> None:
+    """The label check's split (`compare_with_ground_truth`): coverage, class accuracy on the cells
+    a view saw, and F1 against the ground truth restricted to what the drive knew."""
+    m, k = q.get("map"), q.get("known_only")
+    if m is not None:
+        print(
+            f"  drive map within R_max of the poses: {m['off_world_share']:.3f} off the world; of the rest "
+            f"{m['known_share']:.3f} known (a return or a view), {m['classified_share']:.3f} classified by a view; "
+            f"class accuracy {m['class_accuracy']:.3f} on classified cells; strict cells: recall "
+            f"{m['strict_recall']:.3f}, precision {m['strict_precision']:.3f}"
+        )
+        worst = ", ".join(
+            f"{c['true']} as {c['recorded']} {c['share_of_classified']:.3f}" for c in m["top_confusions"][:4]
+        )
+        print(f"  most frequent confusions (share of classified cells): {worst}")
+    if k is not None:
+        a, b = k["recorded_vs_known_only"], k["known_only_vs_ground_truth"]
+        print(
+            f"  ground truth on what the drive knew: recorded labels against it F1 {a['f1']} "
+            f"(recall {a['recall']}, precision {a['precision']}); it against the full ground truth F1 "
+            f"{b['f1']} (recall {b['recall']}, precision {b['precision']}: what the coverage costs)"
+        )

@@ -410,13 +410,15 @@ def build_samples(
     rng: np.random.Generator,
     emit: Callable[[dict[str, np.ndarray]], None],
     max_samples: int | None = None,
+    maps: LocalMapLog | None = None,
 ) -> int:
     """Stream the scans once more and emit one sample every `labels.sample_dt_s`; returns the count.
 
     The samples of each `labels.recorded_map_segment_s` share one local map, built from the scans
     and views stamped within `labels.recorded_map_window_s` around the segment (`build_drive_map`
     with a window): the futures are planned on what the robot saw around then, in an odometry
-    frame that has not drifted far."""
+    frame that has not drifted far. `maps` keeps each local map and which samples it labelled
+    (the label check, `semnav.replay.drive.compare_with_ground_truth`, reads them)."""
     from semnav.frames import TransformTable
 
     lab, d = cfg.labels, dims_from_config(cfg)
@@ -436,6 +438,8 @@ def build_samples(
                 grid, lab, cfg.robot, cfg.model.n_waypoints, cfg.model.waypoint_dt_s
             )
             local = _LocalMap(seg, dmap, labeller)
+            if maps is not None:
+                maps.add_map(seg, dmap)
         return local
 
     traversable_lut = np.append(~meaning.strict, True)  # UNSEEN: judged by height alone
@@ -468,10 +472,95 @@ def build_samples(
             t_next += lab.sample_dt_s
             if s is not None:
                 emit(s)
+                if maps is not None and local is not None:
+                    maps.add_sample(float(s["t_s"]), local.segment)
                 n += 1
                 if max_samples is not None and n >= max_samples:
                     return n
     return n
+
+
+class LocalMapLog:
+    """The local maps a drive's samples were labelled on (what the drive knew around each sample),
+    kept small: per map its origin, class per cell (UNSEEN where no view reached), whether any
+    LiDAR return fell in the cell, and the step test's obstacles; and per sample (by its `t_s`)
+    the map it was labelled on. Written beside the shards (`drive00_local_maps.npz`) for the label
+    check; training does not read it."""
+
+    def __init__(self, resolution_m: float) -> None:
+        self.resolution_m = resolution_m
+        self.maps: dict[int, dict[str, np.ndarray]] = {}
+        self.sample_t_s: list[float] = []
+        self.sample_segment: list[int] = []
+
+    def add_map(self, segment: int, dmap: DriveMap) -> None:
+        self.maps[segment] = {
+            "origin_m": np.array(dmap.origin_m, np.float64),
+            "classes": dmap.classes,
+            "lidar": dmap.returns > 0,
+            "obstacle": dmap.obstacle,
+        }
+
+    def add_sample(self, t_s: float, segment: int) -> None:
+        self.sample_t_s.append(t_s)
+        self.sample_segment.append(segment)
+
+    def save(self, path: Path) -> Path:
+        arrays: dict[str, np.ndarray] = {
+            "resolution_m": np.float64(self.resolution_m),
+            "sample_t_s": np.array(self.sample_t_s, np.float64),
+            "sample_segment": np.array(self.sample_segment, np.int64),
+            "segments": np.array(sorted(self.maps), np.int64),
+        }
+        for seg, m in self.maps.items():
+            arrays.update({f"s{seg:05d}_{k}": v for k, v in m.items()})
+        np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
+        return path
+
+
+@dataclass(frozen=True)
+class SavedLocalMap:
+    """One local map as `LocalMapLog` saved it (odometry frame; rows along y, as `DriveMap`)."""
+
+    origin_m: tuple[float, float]
+    resolution_m: float
+    classes: NDArray[np.uint8]  # (H, W) UNSEEN where no view reached the cell
+    lidar: NDArray[np.bool_]  # (H, W) some return fell in the cell
+    obstacle: NDArray[np.bool_]  # (H, W) most scans saw a step there
+
+    @property
+    def known(self) -> NDArray[np.bool_]:
+        """(H, W) cells the drive knew anything of (the labels' planner enters no other)."""
+        return self.lidar | (self.classes != UNSEEN)
+
+    def cells(self, xy: F64) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
+        """(..., 2) odometry-frame points -> (i, j, inside), as `DriveMap.cells`."""
+        fi = np.floor((xy[..., 1] - self.origin_m[1]) / self.resolution_m)
+        fj = np.floor((xy[..., 0] - self.origin_m[0]) / self.resolution_m)
+        h, w = self.classes.shape
+        inside = (fi >= 0) & (fi < h) & (fj >= 0) & (fj < w)
+        return np.where(inside, fi, 0).astype(np.intp), np.where(inside, fj, 0).astype(np.intp), inside
+
+    def cell_xy(self, i: NDArray[np.integer], j: NDArray[np.integer]) -> F64:
+        r = self.resolution_m
+        return np.stack([self.origin_m[0] + (j + 0.5) * r, self.origin_m[1] + (i + 0.5) * r], axis=-1)
+
+
+def load_local_maps(path: Path) -> tuple[dict[int, SavedLocalMap], F64, NDArray[np.int64]]:
+    """(maps by segment, sample t_s (N,), sample segment (N,)) of a `LocalMapLog` file."""
+    with np.load(path, allow_pickle=False) as z:
+        res = float(z["resolution_m"])
+        maps = {
+            int(seg): SavedLocalMap(
+                tuple(float(v) for v in z[f"s{seg:05d}_origin_m"]),  # type: ignore[arg-type]
+                res,
+                z[f"s{seg:05d}_classes"],
+                z[f"s{seg:05d}_lidar"],
+                z[f"s{seg:05d}_obstacle"],
+            )
+            for seg in z["segments"]
+        }
+        return maps, z["sample_t_s"], z["sample_segment"]
 
 
 class _LocalMap(NamedTuple):
@@ -679,16 +768,19 @@ def _label_drive(
             if len(samples) >= cfg.labels.samples_per_shard:
                 flush()
 
-        n = build_samples(files, cfg, traj, dmap.meaning, k, rng, emit, max_samples)
+        maps = LocalMapLog(dmap.resolution_m)
+        n = build_samples(files, cfg, traj, dmap.meaning, k, rng, emit, max_samples, maps)
     if samples:
         flush()
     png = save_drive_png(dmap, traj, out / f"drive{k:02d}_map.png")
+    local_maps = maps.save(out / f"drive{k:02d}_local_maps.npz")
     info = {
         "recording": [str(f) for f in files],
         "samples": n,
         "duration_s": round(float(traj.t_s[-1] - traj.t_s[0]), 2),
         "distance_m": round(float(traj.s_m[-1]), 1),
         "map_png": png.name,
+        "local_maps": local_maps.name,
         "classes_from": dmap.classes_from,
     }
     return info, shards, dmap.meaning

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy import ndimage
 
 from runtime.clock import SimClock
 from runtime.simulated import SimScheduler
@@ -29,7 +30,7 @@ from runtime.task import Task
 from semnav.config.schema import RootConfig
 from semnav.data.datagen import base_to_world
 from semnav.data.labels import CostGrid, FutureLabeller, PathFollower, grid_dijkstra, plan_route, to_base
-from semnav.data.recorded import RecordingError
+from semnav.data.recorded import UNSEEN, RecordingError
 from semnav.harness.simworld import SimWorldTask
 from semnav.messages import VelocityCommand
 from semnav.recording import Recorder
@@ -301,6 +302,196 @@ def load_ground_truth(directory: str | Path, cfg: RootConfig) -> GroundTruth:
 # --------------------------------------------------------------------------------------------------
 # How good the labels are: against the simulator's ground truth
 # --------------------------------------------------------------------------------------------------
+def _endpoint_match(ref_b: F64, lab_b: F64, tolerance_m: float) -> tuple[float | None, float | None]:
+    """(recall, precision) of the label futures `lab_b` (m, W, 2) against the reference `ref_b`
+    (M, W, 2), by their end points; None where a side is empty (recall with no labels is 0,
+    precision with no reference is 0)."""
+    if len(ref_b) == 0:
+        return None, (0.0 if len(lab_b) else None)
+    if len(lab_b) == 0:
+        return 0.0, None
+    d = np.hypot(*(ref_b[:, None, -1] - lab_b[None, :, -1]).transpose(2, 0, 1))  # (M, m)
+    return float((d.min(axis=1) <= tolerance_m).mean()), float((d.min(axis=0) <= tolerance_m).mean())
+
+
+class _Pr:
+    """Mean recall and precision over samples, and their F1."""
+
+    def __init__(self) -> None:
+        self.r: list[float] = []
+        self.p: list[float] = []
+
+    def add(self, rp: tuple[float | None, float | None]) -> None:
+        if rp[0] is not None:
+            self.r.append(rp[0])
+        if rp[1] is not None:
+            self.p.append(rp[1])
+
+    def summary(self) -> dict[str, float | None]:
+        if not self.r or not self.p:
+            return {"recall": None, "precision": None, "f1": None}
+        r, p = float(np.mean(self.r)), float(np.mean(self.p))
+        return {"recall": round(r, 3), "precision": round(p, 3), "f1": round(2 * r * p / max(r + p, 1e-9), 3)}
+
+
+def _odom_to_world(
+    xy_odom: F64, pose_odom: tuple[float, float, float], pose_true: tuple[float, float, float]
+) -> F64:
+    """Odometry-frame points -> world, by the rigid map that takes the odometry pose to the true one
+    (what the drive knew around a sample, placed where it truly is)."""
+    return base_to_world(to_base(xy_odom, pose_odom), pose_true)
+
+
+def _world_to_odom(
+    xy_world: F64, pose_odom: tuple[float, float, float], pose_true: tuple[float, float, float]
+) -> F64:
+    return base_to_world(to_base(xy_world, pose_true), pose_odom)
+
+
+class _KnownOnlyLabeller:
+    """The ground truth's labels on what the drive knew: the world's planning grid (classes,
+    strict cells) where the sample's local map knew the cell (a LiDAR return or a camera view),
+    not to be entered elsewhere, as the recorded labels' planner treats a cell nothing reached; the
+    same inflation, Dijkstra and frontiers (`FutureLabeller`) on a window around the pose."""
+
+    def __init__(self, cfg: RootConfig, world: World, table: ClassTable):
+        lab = cfg.labels
+        self.cfg = cfg
+        self.grid0 = CostGrid.from_world(world, table, lab.plan_resolution_m, 0.0, lab.cost_weight)
+        res = self.grid0.resolution_m
+        self.half = math.ceil(lab.r_max_m / res) + math.ceil(lab.inflation_m / res) + 3  # cells
+
+    def futures(self, local: Any, pose_true: tuple[float, float, float], pose_odom: tuple[float, float, float],
+                v_mps: float) -> F64:  # fmt: skip
+        """(M, W, 2) world-frame futures from the true pose."""
+        lab, g = self.cfg.labels, self.grid0
+        res = g.resolution_m
+        ci, cj = g.to_cell(np.asarray(pose_true[:2]))
+        h, w = g.node_cost.shape
+        i0, i1 = max(0, ci - self.half), min(h, ci + self.half + 1)
+        j0, j1 = max(0, cj - self.half), min(w, cj + self.half + 1)
+        if i0 >= i1 or j0 >= j1:
+            return np.zeros((0, self.cfg.model.n_waypoints, 2))
+        ii, jj = np.mgrid[i0:i1, j0:j1]
+        centres = g.cell_xy(ii, jj)  # (h', w', 2) world
+        mi, mj, inside = local.cells(_world_to_odom(centres.reshape(-1, 2), pose_odom, pose_true))
+        known = (inside & local.known[mi, mj]).reshape(ii.shape)
+        strict = g.strict[i0:i1, j0:j1] | ~known
+        blocked = ndimage.distance_transform_edt(~strict) * res <= lab.inflation_m
+        node = np.where(blocked, np.inf, g.node_cost[i0:i1, j0:j1])
+        labeller = FutureLabeller.from_grid(
+            CostGrid(res, node, strict),
+            lab,
+            self.cfg.robot,
+            self.cfg.model.n_waypoints,
+            self.cfg.model.waypoint_dt_s,
+        )
+        corner = np.array([j0 * res, i0 * res])
+        x, y = pose_true[0] - corner[0], pose_true[1] - corner[1]
+        # The pose in the window's cell (ci - i0, cj - j0) as in the world's grid, whatever the
+        # rounding of the subtraction.
+        x += (cj - j0 - math.floor(x / res)) * 1e-9
+        y += (ci - i0 - math.floor(y / res)) * 1e-9
+        return labeller.futures((x, y, pose_true[2]), v_mps) + corner
+
+
+class _MapCheck:
+    """Per-cell check of the local maps against the world's classes, on the cells within R_max of
+    each sample's pose (what its labels plan on), summed over samples: how much the drive knew
+    (any return or view; a camera view) and, on the cells a view classified, the confusion of the
+    recorded class against the true one; strict cells (a strict class or a step) against the
+    world's strict classes, on the cells the drive knew."""
+
+    def __init__(self, cfg: RootConfig, world: World, table: ClassTable, names: list[str] | None):
+        self.world, self.table, self.r_max = world, table, cfg.labels.r_max_m
+        n = len(table.names)
+        self.same_classes = names is not None and list(names) == list(table.names)
+        self.confusion = np.zeros((n, n + 1), np.int64)  # (true, recorded | unseen)
+        self.cells = self.off_world = self.on_world = self.known = self.classified = 0
+        self.strict_tp = self.strict_true = self.strict_rec = 0
+
+    def add(
+        self, local: Any, pose_odom: tuple[float, float, float], pose_true: tuple[float, float, float]
+    ) -> None:
+        if not self.same_classes:
+            return
+        res = local.resolution_m
+        r = math.ceil(self.r_max / res)
+        ci, cj, inside = local.cells(np.asarray(pose_odom[:2])[None])
+        if not inside[0]:
+            return
+        h, w = local.classes.shape
+        ii, jj = np.mgrid[
+            max(0, ci[0] - r) : min(h, ci[0] + r + 1), max(0, cj[0] - r) : min(w, cj[0] + r + 1)
+        ]
+        xy = local.cell_xy(ii, jj)
+        disc = np.hypot(*(xy - np.asarray(pose_odom[:2])).transpose(2, 0, 1)) <= self.r_max
+        xy_w = _odom_to_world(xy[disc], pose_odom, pose_true)
+        on_world = self.world.cell_index(xy_w)[2]
+        self.cells += int(disc.sum())
+        self.off_world += int((~on_world).sum())
+        # Off the world the sensors see its edge cells continued (a simulator artefact) while the
+        # ground truth has a wall: such cells are counted, not checked.
+        ii, jj = ii[disc][on_world], jj[disc][on_world]
+        true = self.world.class_at(xy_w[on_world])
+        rec = local.classes[ii, jj]
+        known = local.known[ii, jj]
+        seen = rec != UNSEEN
+        n = len(self.table.names)
+        np.add.at(self.confusion, (true, np.where(seen, rec, n)), 1)
+        self.on_world += int(on_world.sum())
+        self.known += int(known.sum())
+        self.classified += int(seen.sum())
+        strict_true = self.table.strict[true] & known
+        strict_rec = (
+            np.append(self.table.strict, False)[np.where(seen, rec, n)] | local.obstacle[ii, jj]
+        ) & known
+        self.strict_tp += int((strict_true & strict_rec).sum())
+        self.strict_true += int(strict_true.sum())
+        self.strict_rec += int(strict_rec.sum())
+
+    def summary(self) -> dict[str, Any] | None:
+        if not self.same_classes or self.on_world == 0:
+            return None
+        names = list(self.table.names)
+        c = self.confusion[:, :-1]
+        correct = int(np.trace(c))
+        true_tot = c.sum(axis=1)
+        per_class = {
+            names[k]: {"cells": int(true_tot[k]), "recall": round(float(c[k, k] / true_tot[k]), 3)}
+            for k in range(len(names))
+            if true_tot[k] > 0
+        }
+        off = [
+            (int(c[a, b]), names[a], names[b]) for a in range(len(names)) for b in range(len(names)) if a != b
+        ]
+        off.sort(reverse=True)
+        cost_same = float(
+            (c * (self.table.cost[:, None] == self.table.cost[None, :])).sum() / max(self.classified, 1)
+        )
+        return {
+            "cells": self.cells,
+            "off_world_share": round(self.off_world / self.cells, 3),
+            "known_share": round(self.known / self.on_world, 3),
+            "classified_share": round(self.classified / self.on_world, 3),
+            "class_accuracy": round(correct / max(self.classified, 1), 3),
+            "class_cost_agreement": round(cost_same, 3),
+            "class_recall": per_class,
+            "top_confusions": [
+                {"true": a, "recorded": b, "share_of_classified": round(k / max(self.classified, 1), 4)}
+                for k, a, b in off[:8]
+                if k > 0
+            ],
+            "strict_recall": round(self.strict_tp / max(self.strict_true, 1), 3),
+            "strict_precision": round(self.strict_tp / max(self.strict_rec, 1), 3),
+            "confusion": {
+                "true_rows": names,
+                "recorded_cols": [*names, "unseen"],
+                "counts": self.confusion.tolist(),
+            },
+        }
+
+
 def compare_with_ground_truth(
     cfg: RootConfig, dataset_dir: str | Path, drive_dir: str | Path, tolerance_m: float = 1.5
 ) -> dict[str, Any]:
@@ -309,23 +500,41 @@ def compare_with_ground_truth(
 
     * end-point recall: the share of ground-truth futures whose end lies within `tolerance_m` of a
       recorded future's end; precision: the share of recorded futures whose end lies within
-      `tolerance_m` of a ground-truth one;
+      `tolerance_m` of a ground-truth one; F1 of the two;
     * preferred share: the share of label waypoints on preferred (walkway) cells of the true world,
       for the recorded and for the ground-truth labels.
+
+    Where the data set kept its local maps (`LocalMapLog`), the disagreement is split in two:
+
+    * `known_only`: the ground truth's labels on what the drive knew (the world's classes on the
+      cells its local map knew, the rest not entered, as the recorded planner treats them); the
+      recorded labels against those (`recorded_vs_known_only`: the labelling error alone) and
+      those against the full ground truth's (`known_only_vs_ground_truth`: what the map's coverage
+      alone costs);
+    * `map`: per cell within R_max of each pose, how much the drive knew and how right its classes
+      and strict cells are (`_MapCheck`).
 
     `drive_dir` is a scripted drive's directory (`semnav world --drive`): its recording names the
     world, and its ground_truth.npz holds the true poses."""
     from semnav.data.format import SampleDataset, read_manifest
+    from semnav.data.recorded import load_local_maps
 
     truth = load_ground_truth(drive_dir, cfg)
     table = ClassTable(cfg.sim)
     gt_labeller = FutureLabeller(
         truth.world, table, cfg.labels, cfg.robot, cfg.model.n_waypoints, cfg.model.waypoint_dt_s
     )
-    read_manifest(dataset_dir)
+    manifest = read_manifest(dataset_dir)
     ds = SampleDataset(dataset_dir)
-    recall, precision, pref_rec, pref_gt = [], [], [], []
-    n = 0
+    local_maps: dict[int, tuple[dict[int, Any], F64, np.ndarray]] = {}
+    for k, d in enumerate(manifest.get("drives", [])):
+        if d.get("local_maps") and (Path(dataset_dir) / d["local_maps"]).is_file():
+            local_maps[k] = load_local_maps(Path(dataset_dir) / d["local_maps"])
+    known_only = _KnownOnlyLabeller(cfg, truth.world, table) if local_maps else None
+    map_check = _MapCheck(cfg, truth.world, table, manifest.get("classes", {}).get("names"))
+    full, rec_vs_known, known_vs_full = _Pr(), _Pr(), _Pr()
+    pref_rec, pref_gt = [], []
+    n = n_known_empty = off_world_ends = n_ends = 0
     for k in range(len(ds)):
         s = ds[k]
         t = float(s["t_s"])
@@ -339,25 +548,49 @@ def compare_with_ground_truth(
             continue
         rec = np.asarray(s["futures"])[np.asarray(s["future_mask"], bool)]  # (m, W, 2) base
         gt_b = to_base(gt_w, pose)
-        d = np.hypot(*(gt_b[:, None, -1] - rec[None, :, -1]).transpose(2, 0, 1))  # (M, m)
-        recall.append(float((d.min(axis=1) <= tolerance_m).mean()))
-        precision.append(float((d.min(axis=0) <= tolerance_m).mean()))
+        full.add(_endpoint_match(gt_b, rec, tolerance_m))
         rec_w = base_to_world(rec.reshape(-1, 2).astype(np.float64), pose)
         pref_rec.append(float(table.preferred[truth.world.class_at(rec_w)].mean()))
+        ends_w = base_to_world(rec[:, -1].astype(np.float64), pose)
+        off_world_ends += int((~truth.world.cell_index(ends_w)[2]).sum())
+        n_ends += len(rec)
         pref_gt.append(float(table.preferred[truth.world.class_at(gt_w.reshape(-1, 2))].mean()))
         n += 1
+        maps = local_maps.get(int(s["world_index"]))
+        if maps is None or known_only is None:
+            continue
+        by_seg, sample_t, sample_seg = maps
+        i_t = int(np.argmin(np.abs(sample_t - t)))
+        local = by_seg[int(sample_seg[i_t])]
+        pose_odom = tuple(float(x) for x in s["pose_world"])
+        ko_b = to_base(known_only.futures(local, pose, pose_odom, v), pose)  # type: ignore[arg-type]
+        n_known_empty += int(len(ko_b) == 0)
+        rec_vs_known.add(_endpoint_match(ko_b, rec, tolerance_m))
+        known_vs_full.add(_endpoint_match(gt_b, ko_b, tolerance_m))
+        map_check.add(local, pose_odom, pose)  # type: ignore[arg-type]
     if n == 0:
         raise RecordingError("no sample could be compared (no ground-truth futures at its poses)")
-    r, p = float(np.mean(recall)), float(np.mean(precision))
-    return {
+    f = full.summary()
+    out: dict[str, Any] = {
         "samples": n,
         "tolerance_m": tolerance_m,
-        "endpoint_recall": round(r, 3),
-        "endpoint_precision": round(p, 3),
-        "endpoint_f1": round(2 * r * p / max(r + p, 1e-9), 3),
+        "endpoint_recall": f["recall"],
+        "endpoint_precision": f["precision"],
+        "endpoint_f1": f["f1"],
         "preferred_share_recorded": round(float(np.mean(pref_rec)), 3),
         "preferred_share_ground_truth": round(float(np.mean(pref_gt)), 3),
+        # Recorded end points off the simulated world (where its sensors see the edge continued
+        # and its ground truth has a wall): not a labelling error a real drive can have.
+        "recorded_ends_off_world": round(off_world_ends / max(n_ends, 1), 3),
     }
+    if known_only is not None:
+        out["known_only"] = {
+            "samples_without_futures": n_known_empty,
+            "recorded_vs_known_only": rec_vs_known.summary(),
+            "known_only_vs_ground_truth": known_vs_full.summary(),
+        }
+        out["map"] = map_check.summary()
+    return out
 
 
 __all__ = [

@@ -93,6 +93,12 @@ def test_labels_agree_with_the_ground_truth(dataset: Path, drive: Path, tmp_path
     assert q == compare_with_ground_truth(cfg, dataset, drive)
     assert q["samples"] >= 10
     assert q["endpoint_recall"] >= 0.3 and q["endpoint_precision"] >= 0.3
+    # The split: the ground truth on what the drive knew is a part of the full ground truth's
+    # labels (coverage costs recall, not precision), and the drive's map knew most of each disc.
+    ko, m = q["known_only"], q["map"]
+    assert ko["known_only_vs_ground_truth"]["precision"] >= 0.8
+    assert ko["recorded_vs_known_only"]["f1"] is not None and m["known_share"] > 0.5
+    assert 0.0 < m["class_accuracy"] <= 1.0 and 0.0 < m["classified_share"] <= m["known_share"]
     mirrored = tmp_path / "mirrored"
     shutil.copytree(dataset, mirrored)
     m = read_manifest(mirrored)
