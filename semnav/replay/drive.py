@@ -69,6 +69,13 @@ def drive_route_chain(
     # the labels' 0.5 m inflation is less than the 0.9 m footprint's 0.64 m half-diagonal).
     clear_m = max(lab.inflation_m, cfg.robot.footprint_m / math.sqrt(2.0) + 0.5)
     grid = CostGrid.from_world(world, table, lab.route_resolution_m, clear_m, lab.cost_weight)
+    # The route keeps R_max (and 5 m) from the world's edge, so that the disc every label plans in
+    # lies in the world: past the edge the simulator's sensors see its edge cells continued while
+    # its ground truth (and the labels built on it) has a wall.
+    edge_m = min(lab.r_max_m + 5.0, 0.2 * min(world.size_m))
+    centres = grid.cell_xy(*np.indices(grid.node_cost.shape))  # (H, W, 2) [m]
+    near_edge = np.any((centres < edge_m) | (centres > np.asarray(world.size_m) - edge_m), axis=-1)
+    grid.node_cost[near_edge] = np.inf
     pref = np.argwhere(table.preferred[world.cls[::5, ::5]])  # (N, 2) i, j on a 5-cell lattice
     if len(pref) < 2:
         raise ValueError("the world has no preferred (walkway) cells to drive on")
