@@ -13,9 +13,11 @@ its maps and a few seconds of scans in memory:
    (`semnav.lidar_intake`: no-returns, minimum range, body box) gives per cell and scan the span
    of its returns below the canopy cut (a step, or flat ground) and the number of returns;
    every class image (the configured segmenter's argmax on the camera image; in simulator
-   recordings the ground-truth class image) is projected onto the ground cells 2-15 m ahead
-   through the camera model, one vote per cell and view, fused by majority (a ground point seen
-   against the sky is not a vote). Odometry is 2-D: a height is relative to the base at the scan
+   recordings the ground-truth class image) votes for the ground cells 2-15 m ahead, one vote
+   per cell and view, fused by majority: a cell's ground point, at the height the last second's
+   scans measured there, is projected through the camera model, and votes with its pixel's class
+   if the line from the camera to it passes above every surface the LiDAR saw (`_ViewGround`; a
+   ground point seen against the sky is not a vote). Odometry is 2-D: a height is relative to the base at the scan
    that saw it, so on hilly ground heights drift with the distance driven; the step test is
    therefore per scan (a cell is an obstacle when most scans that saw it in detail saw a step).
 3. **Samples** every `labels.sample_dt_s` along the drive: the last L scans (voxelised as for the
@@ -286,6 +288,129 @@ class _ClassImages:
         return cv2.resize(ids, (w, h), interpolation=cv2.INTER_NEAREST)
 
 
+# Where a view's class pixels land (`_ViewGround`).
+FAN_X_M = (2.0, 15.0)  # ground cells a view votes for: this far ahead [m] ...
+FAN_Y_M = 12.0  # ... and this far to each side [m]
+VIEW_SCANS_S = 1.0  # the ground under a view: the LiDAR scans stamped this long before it [s]
+HEIGHT_CELL_M = 0.5  # ... lowest return per cell of this side [m] ...
+HEIGHT_FILL_M = 1.5  # ... a cell this close to a measured one takes its height; farther, no vote [m]
+OCCLUSION_TOL_M = 0.1  # a ray passing less than this below a surface still sees past it [m]
+AZIMUTH_STEP_DEG = 0.5  # the occlusion test's horizon per this much azimuth
+
+
+class _ViewGround:
+    """The ground and surfaces around a camera view, in its base frame, from the LiDAR scans of
+    the last `VIEW_SCANS_S`: where its class pixels land, and which ground cells it can see.
+
+    The votes used to be the pixels of ground points on the plane z = 0 of the base frame: on a
+    slope up the pixel aimed 10 m ahead shows the ground a few metres ahead (its class was voted
+    10 m out), past a crest one far beyond, and behind a wall or a trunk the pixel shows the
+    obstacle (the walkway behind it was voted wall). Here a fan cell's ground point is at its
+    measured height (lowest return per `HEIGHT_CELL_M` cell; a cell farther than `HEIGHT_FILL_M`
+    from any return gets no vote), and votes only if the straight line from the camera to it
+    passes above every surface the LiDAR saw on the way (highest return per fine cell, below the
+    canopy cut). Scan heights are relative to the base at their scan (2-D odometry): each older
+    scan is shifted by its median height difference from the newest one on the cells both saw."""
+
+    def __init__(self, scans: Sequence[F32], resolution_m: float):
+        """`scans`: (N, 3) points in the view's base frame, oldest first (the newest sets the heights)."""
+        self.res = resolution_m
+        self.x0, self.y0 = -2.0, -FAN_Y_M - 2.0
+        self.nx = math.ceil((FAN_X_M[1] + 2.0 - self.x0) / HEIGHT_CELL_M)
+        self.ny = math.ceil((2 * FAN_Y_M + 4.0) / HEIGHT_CELL_M)
+        ref = self._lowest(scans[-1])
+        pts = [scans[-1]]
+        for sc in scans[:-1]:
+            low = self._lowest(sc)
+            both = np.isfinite(low) & np.isfinite(ref)
+            if both.sum() < 5:
+                continue
+            shifted = sc.copy()
+            shifted[:, 2] += float(np.median(ref[both] - low[both]))
+            pts.append(shifted)
+        p = np.concatenate(pts)
+        low = self._lowest(p)
+        seen = np.isfinite(low)
+        self.has_height = seen.any()
+        if self.has_height:
+            dist, (ii, jj) = ndimage.distance_transform_edt(~seen, return_indices=True)
+            self.ground = np.where(dist * HEIGHT_CELL_M <= HEIGHT_FILL_M, low[ii, jj], np.nan)
+        else:
+            self.ground = low
+        # Highest return per fine cell (the surfaces a ray must pass above), ground elsewhere.
+        self.fnx = math.ceil(self.nx * HEIGHT_CELL_M / resolution_m)
+        self.fny = math.ceil(self.ny * HEIGHT_CELL_M / resolution_m)
+        fi, fj, ok = self._index(p[:, :2], resolution_m, self.fny, self.fnx)
+        top = np.full(self.fny * self.fnx, -np.inf)
+        np.maximum.at(top, (fi * self.fnx + fj)[ok], p[ok, 2])
+        # A return every few fine cells on a wall or a trunk still blocks: each cell's top is the
+        # highest of its 3 x 3 neighbourhood (a ray past an obstacle's edge is judged blocked).
+        self.top = ndimage.maximum_filter(
+            top.reshape(self.fny, self.fnx), size=3, mode="constant", cval=-np.inf
+        )
+
+    def _index(self, xy: F64 | F32, cell_m: float, ny: int, nx: int) -> tuple[NDArray[np.intp], ...]:
+        i = np.floor((xy[..., 1] - self.y0) / cell_m).astype(np.intp)
+        j = np.floor((xy[..., 0] - self.x0) / cell_m).astype(np.intp)
+        ok = (i >= 0) & (i < ny) & (j >= 0) & (j < nx)
+        return np.where(ok, i, 0), np.where(ok, j, 0), ok
+
+    def _lowest(self, pts: F32) -> F64:
+        i, j, ok = self._index(pts[:, :2], HEIGHT_CELL_M, self.ny, self.nx)
+        low = np.full(self.ny * self.nx, np.inf)
+        np.minimum.at(low, (i * self.nx + j)[ok], pts[ok, 2])
+        low[~np.isfinite(low)] = np.nan
+        return low.reshape(self.ny, self.nx)
+
+    def ground_at(self, xy: F64) -> F64:
+        """(N,) ground height [m] of base-frame points (N, 2); NaN where none was measured near."""
+        i, j, ok = self._index(xy, HEIGHT_CELL_M, self.ny, self.nx)
+        return np.where(ok, self.ground[i, j], np.nan)
+
+    def surface_at(self, xy: F64) -> F64:
+        i, j, ok = self._index(xy, self.res, self.fny, self.fnx)
+        top = np.where(ok, self.top[i, j], -np.inf)
+        g = self.ground_at(xy)
+        return np.fmax(top, np.where(np.isnan(g), -np.inf, g))
+
+    def visible(self, eye: F64, targets: F64) -> NDArray[np.bool_]:
+        """(N,) whether the straight line from `eye` (3,) to each target (N, 3) passes above every
+        surface on the way (from 0.3 m past the eye to 0.4 m short of the target).
+
+        A horizon per azimuth: along each ray of a fan of `AZIMUTH_STEP_DEG` from the eye, the
+        running maximum of the surfaces' slope seen from it, (surface - tol - eye z) / range; the
+        line to a target passes above a surface at range r_s exactly when that surface's slope is
+        below the target's, (target z - eye z) / range."""
+        d_xy = targets[:, :2] - eye[:2]
+        r_t = np.hypot(d_xy[:, 0], d_xy[:, 1])  # (N,)
+        if len(targets) == 0:
+            return np.ones(0, bool)
+        az_t = np.arctan2(d_xy[:, 1], d_xy[:, 0])
+        step = math.radians(AZIMUTH_STEP_DEG)
+        b0 = math.floor(float(az_t.min()) / step)
+        b_t = np.floor(az_t / step).astype(np.intp) - b0
+        az = (np.arange(int(b_t.max()) + 1) + b0 + 0.5) * step  # (A,) bin centres
+        r = np.arange(0.3, float(r_t.max()), self.res)  # (S,) ranges sampled
+        if r.size == 0:
+            return np.ones(len(targets), bool)
+        q = eye[:2] + r[None, :, None] * np.stack([np.cos(az), np.sin(az)], axis=-1)[:, None, :]  # (A, S, 2)
+        slope = (self.surface_at(q.reshape(-1, 2)).reshape(q.shape[:2]) - OCCLUSION_TOL_M - eye[2]) / r
+        horizon = np.maximum.accumulate(slope, axis=1)  # (A, S) highest slope up to each range
+        k = np.floor((r_t - 0.4 - 0.3) / self.res).astype(np.intp)  # last sample short of the target
+        h = np.where(k >= 0, horizon[b_t, np.clip(k, 0, r.size - 1)], -np.inf)
+        return h <= (targets[:, 2] - eye[2]) / np.maximum(r_t, 1e-6)
+
+
+def _fan_cells(resolution_m: float) -> F64:
+    """(M, 2) base-frame centres of the ground cells a view votes for."""
+    gx, gy = np.meshgrid(
+        np.arange(FAN_X_M[0], FAN_X_M[1], resolution_m),
+        np.arange(-FAN_Y_M, FAN_Y_M, resolution_m),
+        indexing="ij",
+    )
+    return np.stack([gx.ravel(), gy.ravel()], axis=1)
+
+
 def build_drive_map(
     paths: Sequence[Path],
     cfg: RootConfig,
@@ -342,24 +467,22 @@ def build_drive_map(
     intake = IntakeSettings.from_config(cfg)
     canopy = cfg.elevation.canopy_factor * cfg.robot.height_m
     cam = CameraModel.from_config(cfg.camera)
-    # Ground cells a view votes for: a fan of points on z = 0, 2-15 m ahead (base frame).
-    gx, gy = np.meshgrid(np.arange(2.0, 15.0, res), np.arange(-12.0, 12.0, res), indexing="ij")
-    ground = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=1)
-    proj = cam.project(ground)
-    fan = ground[proj.valid]
-    fan_uv = np.round(proj.uv[proj.valid]).astype(int)
+    eye = cam.center_robot
+    # Ground cells a view votes for, 2-15 m ahead (base frame), placed on the measured ground.
+    fan = _fan_cells(res)
+    fan = fan[np.hypot(*(fan - eye[:2]).T) > 0.5]
     ground_ok = src.meaning.votes_for_ground
+    recent: deque[tuple[float, F64, F32]] = deque()  # (stamp, odometry xy (N, 2), z (N,)) of scans
     for m in read_messages(paths, topics=list(names), start_ns=log_lo, end_ns=log_hi):
         kind = names[m.topic]
         try:
             msg = topics[kind].decode(m.cdr_bytes, m.ros_type)
         except MessageError:
             continue
-        if window_s is not None and not window_s[0] <= msg.stamp_s <= window_s[1]:
-            continue
         pose = traj.pose_at(msg.stamp_s)
         if pose is None:
             continue
+        in_window = window_s is None or window_s[0] <= msg.stamp_s <= window_s[1]
         if kind == "lidar":
             try:
                 T = frames.base_from(msg.frame_id)
@@ -368,7 +491,13 @@ def build_drive_map(
             pts = lidar_intake(msg.points, T, intake)[0]
             near = np.hypot(pts[:, 0], pts[:, 1]) <= lab.cloud_max_range_m
             pts = pts[near & (pts[:, 2] <= canopy)]
-            i, j, inside = dmap.cells(_odom_xy(pts, pose))
+            odom_xy = _odom_xy(pts, pose)
+            recent.append((msg.stamp_s, odom_xy, pts[:, 2].copy()))
+            while recent and recent[0][0] < msg.stamp_s - VIEW_SCANS_S - 0.5:
+                recent.popleft()
+            if not in_window:
+                continue  # (a scan just before the window still places the first views' votes)
+            i, j, inside = dmap.cells(odom_xy)
             flat_idx = (i * w + j)[inside]
             cell, lo_z, hi_z, count = _per_cell(flat_idx, pts[inside, 2])
             returns.ravel()[cell] += count.astype(np.int32)
@@ -377,17 +506,48 @@ def build_drive_map(
             flat_votes.ravel()[cell[(span <= lab.recorded_step_m) & (count >= 2)]] += 1
             if progress is not None:
                 progress(1)
-        else:
-            ids = src.ids(msg)
-            if ids.shape != (cam.height_px, cam.width_px):
-                continue
-            c = ids[fan_uv[:, 1], fan_uv[:, 0]].astype(np.intp)
+        elif in_window:
+            cells, c = _view_votes(src.ids(msg), cam, eye, fan, recent, msg.stamp_s, pose, res)
             ok = c < n_cls
             ok[ok] = ground_ok[c[ok]]
-            i, j, inside = dmap.cells(base_to_world(fan[:, :2], pose))
+            i, j, inside = dmap.cells(base_to_world(cells, pose))
             sel = inside & ok
             np.add.at(votes, (i[sel], j[sel], c[sel]), 1)
     return dmap
+
+
+def _view_votes(
+    ids: NDArray[np.integer],
+    cam: CameraModel,
+    eye: F64,
+    fan: F64,
+    recent: Iterable[tuple[float, F64, F32]],
+    stamp_s: float,
+    pose: tuple[float, float, float],
+    resolution_m: float,
+) -> tuple[F64, NDArray[np.intp]]:
+    """One view's votes: (M, 2) base-frame fan cells and (M,) the class id of the pixel each one's
+    ground point lands in (`_ViewGround`); none without a scan in the last `VIEW_SCANS_S`."""
+    none = np.zeros((0, 2)), np.zeros(0, np.intp)
+    if ids.shape != (cam.height_px, cam.width_px):
+        return none
+    scans = []
+    for t, xy, z in recent:
+        if stamp_s - VIEW_SCANS_S <= t <= stamp_s + 0.05:
+            scans.append(np.concatenate([to_base(xy, pose), z[:, None]], axis=1).astype(np.float32))
+    if not scans:
+        return none
+    view = _ViewGround(scans, resolution_m)
+    if not view.has_height:
+        return none
+    z = view.ground_at(fan)
+    has = np.isfinite(z)
+    pts = np.concatenate([fan[has], z[has, None]], axis=1)  # (K, 3)
+    proj = cam.project(pts)
+    rows, cols = proj.pixel_indices()
+    sel = np.flatnonzero(proj.valid)
+    sel = sel[view.visible(eye, pts[sel])]
+    return pts[sel, :2], ids[rows[sel], cols[sel]].astype(np.intp)
 
 
 def _peek(paths: Sequence[Path], n: int = 2000) -> Iterable[Any]:
