@@ -234,17 +234,45 @@ class DriveMap:
 
     def cost_grid(self, cfg: RootConfig, unseen_cost: float) -> tuple[CostGrid, NDArray[np.uint8]]:
         """The labels' planning grid: node cost 1 + w x class cost (`unseen_cost` for a cell the
-        LiDAR saw but no view did), strict where the class is strict, where the returns span more
-        than `labels.recorded_step_m` (an obstacle), or where nothing ever reached the cell."""
-        lab = cfg.labels
+        LiDAR saw but no view did), strict where the class is strict or where the returns span
+        more than `labels.recorded_step_m` (an obstacle), both inflated; not entered where the drive
+        knew nothing (`known_cells`), not inflated: the unknown is not an obstacle to keep clear of."""
         cls = self.classes
         m = self.meaning
         cost = self.per_class(cls, m.cost, unseen_cost).astype(np.float64)
-        never = (self.returns == 0) & (cls == UNSEEN)
-        strict = self.per_class(cls, m.strict, False) | self.obstacle | never
-        blocked = ndimage.distance_transform_edt(~strict) * self.resolution_m <= lab.inflation_m
-        node = np.where(blocked, np.inf, 1.0 + lab.cost_weight * cost)
-        return CostGrid(self.resolution_m, node, strict), cls
+        strict = self.per_class(cls, m.strict, False) | self.obstacle
+        unknown = ~known_cells(self.returns > 0, cls, self.resolution_m)
+        return planning_grid(strict, unknown, cost, self.resolution_m, cfg), cls
+
+
+KNOWN_CLOSE_M = 0.4  # holes of a drive's knowledge this narrow are known (`known_cells`) [m]
+
+
+def known_cells(
+    lidar: NDArray[np.bool_], classes: NDArray[np.uint8], resolution_m: float
+) -> NDArray[np.bool_]:
+    """(H, W) the cells the drive knew: a LiDAR return or a view, and the holes between them up to
+    `KNOWN_CLOSE_M` wide (a closing). Past ~10 m a scan's returns on the ground lie a cell or more
+    apart, so a cell of open ground often has none; taken as unknown, and inflated, those specks
+    closed the ground beside the route to the labels' planner (on the 40 s drive the ground
+    truth restricted to the raw returns reached 0.67 of the full ground truth's end points, 0.81
+    to the closed ones)."""
+    seen = lidar | (classes != UNSEEN)
+    r = max(1, round(KNOWN_CLOSE_M / resolution_m))
+    return seen | ndimage.binary_closing(seen, structure=np.ones((2 * r + 1, 2 * r + 1), bool))
+
+
+def planning_grid(
+    strict: NDArray[np.bool_], unknown: NDArray[np.bool_], cost: F64, resolution_m: float, cfg: RootConfig
+) -> CostGrid:
+    """A recorded map's planning grid (also the label check's ground truth on what a drive knew):
+    node cost 1 + w x `cost`, infinite within `labels.inflation_m` of a strict cell and on unknown
+    cells; `CostGrid.strict` holds both (the labeller lets a robot standing inside an inflation
+    leave through neither)."""
+    lab = cfg.labels
+    blocked = (ndimage.distance_transform_edt(~strict) * resolution_m <= lab.inflation_m) | unknown
+    node = np.where(blocked, np.inf, 1.0 + lab.cost_weight * cost)
+    return CostGrid(resolution_m, node, strict | unknown)
 
 
 def _per_cell(cell: NDArray[np.intp], z: F32) -> tuple[NDArray[np.intp], F32, F32, NDArray[np.intp]]:
@@ -688,10 +716,10 @@ class SavedLocalMap:
     lidar: NDArray[np.bool_]  # (H, W) some return fell in the cell
     obstacle: NDArray[np.bool_]  # (H, W) most scans saw a step there
 
-    @property
+    @cached_property
     def known(self) -> NDArray[np.bool_]:
-        """(H, W) cells the drive knew anything of (the labels' planner enters no other)."""
-        return self.lidar | (self.classes != UNSEEN)
+        """(H, W) cells the drive knew (`known_cells`: the labels' planner enters no other)."""
+        return known_cells(self.lidar, self.classes, self.resolution_m)
 
     def cells(self, xy: F64) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
         """(..., 2) odometry-frame points -> (i, j, inside), as `DriveMap.cells`."""

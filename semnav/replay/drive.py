@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
 
 from runtime.clock import SimClock
 from runtime.simulated import SimScheduler
@@ -30,7 +29,7 @@ from runtime.task import Task
 from semnav.config.schema import RootConfig
 from semnav.data.datagen import base_to_world
 from semnav.data.labels import CostGrid, FutureLabeller, PathFollower, grid_dijkstra, plan_route, to_base
-from semnav.data.recorded import UNSEEN, RecordingError
+from semnav.data.recorded import UNSEEN, RecordingError, planning_grid
 from semnav.harness.simworld import SimWorldTask
 from semnav.messages import VelocityCommand
 from semnav.recording import Recorder
@@ -357,9 +356,9 @@ def _world_to_odom(
 
 class _KnownOnlyLabeller:
     """The ground truth's labels on what the drive knew: the world's planning grid (classes,
-    strict cells) where the sample's local map knew the cell (a LiDAR return or a camera view),
-    not to be entered elsewhere, as the recorded labels' planner treats a cell nothing reached; the
-    same inflation, Dijkstra and frontiers (`FutureLabeller`) on a window around the pose."""
+    strict cells) where the sample's local map knew the cell (`known_cells`), not to be entered
+    elsewhere, by the recorded labels' own rule (`planning_grid`); the same Dijkstra and frontiers
+    (`FutureLabeller`) on a window around the pose."""
 
     def __init__(self, cfg: RootConfig, world: World, table: ClassTable):
         lab = cfg.labels
@@ -383,11 +382,12 @@ class _KnownOnlyLabeller:
         centres = g.cell_xy(ii, jj)  # (h', w', 2) world
         mi, mj, inside = local.cells(_world_to_odom(centres.reshape(-1, 2), pose_odom, pose_true))
         known = (inside & local.known[mi, mj]).reshape(ii.shape)
-        strict = g.strict[i0:i1, j0:j1] | ~known
-        blocked = ndimage.distance_transform_edt(~strict) * res <= lab.inflation_m
-        node = np.where(blocked, np.inf, g.node_cost[i0:i1, j0:j1])
+        cost = (g.node_cost[i0:i1, j0:j1] - 1.0) / max(lab.cost_weight, 1e-9)  # class cost (inf: strict)
+        grid = planning_grid(
+            g.strict[i0:i1, j0:j1], ~known, np.where(np.isfinite(cost), cost, 0.0), res, self.cfg
+        )
         labeller = FutureLabeller.from_grid(
-            CostGrid(res, node, strict),
+            grid,
             lab,
             self.cfg.robot,
             self.cfg.model.n_waypoints,
