@@ -202,11 +202,20 @@ class DriveMap:
     def shape(self) -> tuple[int, int]:
         return self.returns.shape  # type: ignore[return-value]
 
-    @property
+    @cached_property
     def obstacle(self) -> NDArray[np.bool_]:
         """(H, W) cells most scans that saw them in detail saw as a step (a wall, a trunk, a curb
-        higher than the step): per scan, so 2-D odometry's height drift between scans is harmless."""
-        return self.step_votes > self.flat_votes
+        higher than the step): per scan, so 2-D odometry's height drift between scans is harmless;
+        unless the camera saw the cell's ground, unhidden, as a traversable class in most of its
+        views and in at least `CLEAR_VIEWS` (what moved away: a person walking a walkway leaves
+        a trail of cells whose few scans in detail all saw the person, and no scan in detail saw
+        free; on the 40 s drive more than half of the false obstacles lay within 0.35 m of a
+        walkway's centre line)."""
+        m = self.meaning
+        ground = self.votes[..., ~m.strict].sum(axis=2)
+        other = self.votes[..., m.strict].sum(axis=2)
+        seen_clear = (ground >= CLEAR_VIEWS) & (ground > other)
+        return (self.step_votes > self.flat_votes) & ~seen_clear
 
     def cells(self, xy: F64) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
         """(N, 2) odometry-frame points -> (i, j, inside)."""
@@ -245,6 +254,7 @@ class DriveMap:
         return planning_grid(strict, unknown, cost, self.resolution_m, cfg), cls
 
 
+CLEAR_VIEWS = 2  # views of a cell's ground as traversable that clear a step the scans saw there
 KNOWN_CLOSE_M = 0.4  # holes of a drive's knowledge this narrow are known (`known_cells`) [m]
 
 

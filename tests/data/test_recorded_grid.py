@@ -17,8 +17,8 @@ def _map(cfg: RootConfig, returns: np.ndarray, grass: bool = True) -> DriveMap:
     votes = np.zeros((h, w, len(m.cost)), np.uint16)
     if grass:
         votes[..., SimClass.GRASS] = (returns > 0).astype(np.uint16)
-    z = np.zeros((h, w), np.uint16)
-    return DriveMap((0.0, 0.0), 0.2, returns.astype(np.int32), z, z, votes, m, "test")
+    step, flat = np.zeros((h, w), np.uint16), np.zeros((h, w), np.uint16)
+    return DriveMap((0.0, 0.0), 0.2, returns.astype(np.int32), step, flat, votes, m, "test")
 
 
 def test_specks_between_returns_are_known(cfg: RootConfig) -> None:
@@ -50,3 +50,16 @@ def test_the_unknown_is_not_entered_nor_inflated(cfg: RootConfig) -> None:
     grid, _ = m.cost_grid(cfg, unseen_cost=2.0)
     n_infl = round(cfg.labels.inflation_m / 0.2)
     assert np.isinf(grid.node_cost[5:-5, 30 - n_infl : 30]).all()
+
+
+def test_a_step_the_camera_later_saw_clear_is_no_obstacle(cfg: RootConfig) -> None:
+    """Cells where the scans saw a step: kept where no view saw their ground, or where the views saw
+    a wall; cleared where views saw pavement there (a person walked by)."""
+    m = _map(cfg, np.ones((10, 30), np.int32), grass=False)
+    m.step_votes[:, :] = 3  # every cell: three scans in detail saw a step, one saw flat
+    m.flat_votes[:, :] = 1
+    m.votes[:, 10:20, SimClass.WALL] = 4
+    m.votes[:, 20:, SimClass.PAVEMENT] = 2
+    m.votes[:, 20:, SimClass.PERSON] = 1
+    assert m.obstacle[:, :20].all()  # unseen by the camera, or a wall
+    assert not m.obstacle[:, 20:].any()  # pavement, unhidden, in most views
