@@ -17,14 +17,16 @@ its maps and a few seconds of scans in memory:
    per cell and view, fused by majority: a cell's ground point, at the height the last second's
    scans measured there, is projected through the camera model, and votes with its pixel's class
    if the line from the camera to it passes above every surface the LiDAR saw (`_ViewGround`; a
-   ground point seen against the sky is not a vote). Odometry is 2-D: a height is relative to the base at the scan
-   that saw it, so on hilly ground heights drift with the distance driven; the step test is
-   therefore per scan (a cell is an obstacle when most scans that saw it in detail saw a step).
+   ground point seen against the sky is not a vote). Odometry is 2-D: a height is relative to
+   the base at the scan that saw it, so on hilly ground heights drift with the distance driven;
+   the step test is therefore per scan (a cell is an obstacle when most scans that saw it in
+   detail saw a step, unless the views saw its ground clear: `DriveMap.obstacle`).
 3. **Samples** every `labels.sample_dt_s` along the drive: the last L scans (voxelised as for the
    simulator's data), the past states, a goal `labels.recorded_goal_ahead_m` further along the
    driven path, and the futures: `FutureLabeller` on a local map's cost grid (node cost 1 + w x
-   class cost; strict where the class is strict, where most scans saw a step of more than
-   `labels.recorded_step_m`, or where no return and no view ever reached it). The local map holds
+   class cost; strict, and inflated, where the class is strict or where most scans saw a step
+   of more than `labels.recorded_step_m`; not entered where the drive knew nothing,
+   `known_cells`). The local map holds
    only what was stamped within `labels.recorded_map_window_s` (30 s) around the sample: wheel
    odometry's heading drifts (in the simulator's 10-minute drive, by 51 deg), which smears a map
    of the whole drive; over 30 s it moves a cell 15 m away by well under a metre. The whole
@@ -265,8 +267,8 @@ def known_cells(
     `KNOWN_CLOSE_M` wide (a closing). Past ~10 m a scan's returns on the ground lie a cell or more
     apart, so a cell of open ground often has none; taken as unknown, and inflated, those specks
     closed the ground beside the route to the labels' planner (on the 40 s drive the ground
-    truth restricted to the raw returns reached 0.67 of the full ground truth's end points, 0.81
-    to the closed ones)."""
+    truth restricted to the raw returns reached 0.67 of the full ground truth's end points; with
+    the unknown not inflated 0.75, and with the specks closed as well 0.81)."""
     seen = lidar | (classes != UNSEEN)
     r = max(1, round(KNOWN_CLOSE_M / resolution_m))
     return seen | ndimage.binary_closing(seen, structure=np.ones((2 * r + 1, 2 * r + 1), bool))
