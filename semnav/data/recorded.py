@@ -13,16 +13,20 @@ its maps and a few seconds of scans in memory:
    (`semnav.lidar_intake`: no-returns, minimum range, body box) gives per cell and scan the span
    of its returns below the canopy cut (a step, or flat ground) and the number of returns;
    every class image (the configured segmenter's argmax on the camera image; in simulator
-   recordings the ground-truth class image) is projected onto the ground cells 2-15 m ahead
-   through the camera model, one vote per cell and view, fused by majority (a ground point seen
-   against the sky is not a vote). Odometry is 2-D: a height is relative to the base at the scan
-   that saw it, so on hilly ground heights drift with the distance driven; the step test is
-   therefore per scan (a cell is an obstacle when most scans that saw it in detail saw a step).
+   recordings the ground-truth class image) votes for the ground cells 2-15 m ahead, one vote
+   per cell and view, fused by majority: a cell's ground point, at the height the last second's
+   scans measured there, is projected through the camera model, and votes with its pixel's class
+   if the line from the camera to it passes above every surface the LiDAR saw (`_ViewGround`; a
+   ground point seen against the sky is not a vote). Odometry is 2-D: a height is relative to
+   the base at the scan that saw it, so on hilly ground heights drift with the distance driven;
+   the step test is therefore per scan (a cell is an obstacle when most scans that saw it in
+   detail saw a step, unless the views saw its ground clear: `DriveMap.obstacle`).
 3. **Samples** every `labels.sample_dt_s` along the drive: the last L scans (voxelised as for the
    simulator's data), the past states, a goal `labels.recorded_goal_ahead_m` further along the
    driven path, and the futures: `FutureLabeller` on a local map's cost grid (node cost 1 + w x
-   class cost; strict where the class is strict, where most scans saw a step of more than
-   `labels.recorded_step_m`, or where no return and no view ever reached it). The local map holds
+   class cost; strict, and inflated, where the class is strict or where most scans saw a step
+   of more than `labels.recorded_step_m`; not entered where the drive knew nothing,
+   `known_cells`). The local map holds
    only what was stamped within `labels.recorded_map_window_s` (30 s) around the sample: wheel
    odometry's heading drifts (in the simulator's 10-minute drive, by 51 deg), which smears a map
    of the whole drive; over 30 s it moves a cell 15 m away by well under a metre. The whole
@@ -200,11 +204,20 @@ class DriveMap:
     def shape(self) -> tuple[int, int]:
         return self.returns.shape  # type: ignore[return-value]
 
-    @property
+    @cached_property
     def obstacle(self) -> NDArray[np.bool_]:
         """(H, W) cells most scans that saw them in detail saw as a step (a wall, a trunk, a curb
-        higher than the step): per scan, so 2-D odometry's height drift between scans is harmless."""
-        return self.step_votes > self.flat_votes
+        higher than the step): per scan, so 2-D odometry's height drift between scans is harmless;
+        unless the camera saw the cell's ground, unhidden, as a traversable class in most of its
+        views and in at least `CLEAR_VIEWS` (what moved away: a person walking a walkway leaves
+        a trail of cells whose few scans in detail all saw the person, and no scan in detail saw
+        free; on the 40 s drive more than half of the false obstacles lay within 0.35 m of a
+        walkway's centre line)."""
+        m = self.meaning
+        ground = self.votes[..., ~m.strict].sum(axis=2)
+        other = self.votes[..., m.strict].sum(axis=2)
+        seen_clear = (ground >= CLEAR_VIEWS) & (ground > other)
+        return (self.step_votes > self.flat_votes) & ~seen_clear
 
     def cells(self, xy: F64) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
         """(N, 2) odometry-frame points -> (i, j, inside)."""
@@ -232,17 +245,46 @@ class DriveMap:
 
     def cost_grid(self, cfg: RootConfig, unseen_cost: float) -> tuple[CostGrid, NDArray[np.uint8]]:
         """The labels' planning grid: node cost 1 + w x class cost (`unseen_cost` for a cell the
-        LiDAR saw but no view did), strict where the class is strict, where the returns span more
-        than `labels.recorded_step_m` (an obstacle), or where nothing ever reached the cell."""
-        lab = cfg.labels
+        LiDAR saw but no view did), strict where the class is strict or where the returns span
+        more than `labels.recorded_step_m` (an obstacle), both inflated; not entered where the drive
+        knew nothing (`known_cells`), not inflated: the unknown is not an obstacle to keep clear of."""
         cls = self.classes
         m = self.meaning
         cost = self.per_class(cls, m.cost, unseen_cost).astype(np.float64)
-        never = (self.returns == 0) & (cls == UNSEEN)
-        strict = self.per_class(cls, m.strict, False) | self.obstacle | never
-        blocked = ndimage.distance_transform_edt(~strict) * self.resolution_m <= lab.inflation_m
-        node = np.where(blocked, np.inf, 1.0 + lab.cost_weight * cost)
-        return CostGrid(self.resolution_m, node, strict), cls
+        strict = self.per_class(cls, m.strict, False) | self.obstacle
+        unknown = ~known_cells(self.returns > 0, cls, self.resolution_m)
+        return planning_grid(strict, unknown, cost, self.resolution_m, cfg), cls
+
+
+CLEAR_VIEWS = 2  # views of a cell's ground as traversable that clear a step the scans saw there
+KNOWN_CLOSE_M = 0.4  # holes of a drive's knowledge this narrow are known (`known_cells`) [m]
+
+
+def known_cells(
+    lidar: NDArray[np.bool_], classes: NDArray[np.uint8], resolution_m: float
+) -> NDArray[np.bool_]:
+    """(H, W) the cells the drive knew: a LiDAR return or a view, and the holes between them up to
+    `KNOWN_CLOSE_M` wide (a closing). Past ~10 m a scan's returns on the ground lie a cell or more
+    apart, so a cell of open ground often has none; taken as unknown, and inflated, those specks
+    closed the ground beside the route to the labels' planner (on the 40 s drive the ground
+    truth restricted to the raw returns reached 0.67 of the full ground truth's end points; with
+    the unknown not inflated 0.75, and with the specks closed as well 0.81)."""
+    seen = lidar | (classes != UNSEEN)
+    r = max(1, round(KNOWN_CLOSE_M / resolution_m))
+    return seen | ndimage.binary_closing(seen, structure=np.ones((2 * r + 1, 2 * r + 1), bool))
+
+
+def planning_grid(
+    strict: NDArray[np.bool_], unknown: NDArray[np.bool_], cost: F64, resolution_m: float, cfg: RootConfig
+) -> CostGrid:
+    """A recorded map's planning grid (also the label check's ground truth on what a drive knew):
+    node cost 1 + w x `cost`, infinite within `labels.inflation_m` of a strict cell and on unknown
+    cells; `CostGrid.strict` holds both (the labeller lets a robot standing inside an inflation
+    leave through neither)."""
+    lab = cfg.labels
+    blocked = (ndimage.distance_transform_edt(~strict) * resolution_m <= lab.inflation_m) | unknown
+    node = np.where(blocked, np.inf, 1.0 + lab.cost_weight * cost)
+    return CostGrid(resolution_m, node, strict | unknown)
 
 
 def _per_cell(cell: NDArray[np.intp], z: F32) -> tuple[NDArray[np.intp], F32, F32, NDArray[np.intp]]:
@@ -284,6 +326,129 @@ class _ClassImages:
         import cv2
 
         return cv2.resize(ids, (w, h), interpolation=cv2.INTER_NEAREST)
+
+
+# Where a view's class pixels land (`_ViewGround`).
+FAN_X_M = (2.0, 15.0)  # ground cells a view votes for: this far ahead [m] ...
+FAN_Y_M = 12.0  # ... and this far to each side [m]
+VIEW_SCANS_S = 1.0  # the ground under a view: the LiDAR scans stamped this long before it [s]
+HEIGHT_CELL_M = 0.5  # ... lowest return per cell of this side [m] ...
+HEIGHT_FILL_M = 1.5  # ... a cell this close to a measured one takes its height; farther, no vote [m]
+OCCLUSION_TOL_M = 0.1  # a ray passing less than this below a surface still sees past it [m]
+AZIMUTH_STEP_DEG = 0.5  # the occlusion test's horizon per this much azimuth
+
+
+class _ViewGround:
+    """The ground and surfaces around a camera view, in its base frame, from the LiDAR scans of
+    the last `VIEW_SCANS_S`: where its class pixels land, and which ground cells it can see.
+
+    The votes used to be the pixels of ground points on the plane z = 0 of the base frame: on a
+    slope up the pixel aimed 10 m ahead shows the ground a few metres ahead (its class was voted
+    10 m out), past a crest one far beyond, and behind a wall or a trunk the pixel shows the
+    obstacle (the walkway behind it was voted wall). Here a fan cell's ground point is at its
+    measured height (lowest return per `HEIGHT_CELL_M` cell; a cell farther than `HEIGHT_FILL_M`
+    from any return gets no vote), and votes only if the straight line from the camera to it
+    passes above every surface the LiDAR saw on the way (highest return per fine cell, below the
+    canopy cut). Scan heights are relative to the base at their scan (2-D odometry): each older
+    scan is shifted by its median height difference from the newest one on the cells both saw."""
+
+    def __init__(self, scans: Sequence[F32], resolution_m: float):
+        """`scans`: (N, 3) points in the view's base frame, oldest first (the newest sets the heights)."""
+        self.res = resolution_m
+        self.x0, self.y0 = -2.0, -FAN_Y_M - 2.0
+        self.nx = math.ceil((FAN_X_M[1] + 2.0 - self.x0) / HEIGHT_CELL_M)
+        self.ny = math.ceil((2 * FAN_Y_M + 4.0) / HEIGHT_CELL_M)
+        ref = self._lowest(scans[-1])
+        pts = [scans[-1]]
+        for sc in scans[:-1]:
+            low = self._lowest(sc)
+            both = np.isfinite(low) & np.isfinite(ref)
+            if both.sum() < 5:
+                continue
+            shifted = sc.copy()
+            shifted[:, 2] += float(np.median(ref[both] - low[both]))
+            pts.append(shifted)
+        p = np.concatenate(pts)
+        low = self._lowest(p)
+        seen = np.isfinite(low)
+        self.has_height = seen.any()
+        if self.has_height:
+            dist, (ii, jj) = ndimage.distance_transform_edt(~seen, return_indices=True)
+            self.ground = np.where(dist * HEIGHT_CELL_M <= HEIGHT_FILL_M, low[ii, jj], np.nan)
+        else:
+            self.ground = low
+        # Highest return per fine cell (the surfaces a ray must pass above), ground elsewhere.
+        self.fnx = math.ceil(self.nx * HEIGHT_CELL_M / resolution_m)
+        self.fny = math.ceil(self.ny * HEIGHT_CELL_M / resolution_m)
+        fi, fj, ok = self._index(p[:, :2], resolution_m, self.fny, self.fnx)
+        top = np.full(self.fny * self.fnx, -np.inf)
+        np.maximum.at(top, (fi * self.fnx + fj)[ok], p[ok, 2])
+        # A return every few fine cells on a wall or a trunk still blocks: each cell's top is the
+        # highest of its 3 x 3 neighbourhood (a ray past an obstacle's edge is judged blocked).
+        self.top = ndimage.maximum_filter(
+            top.reshape(self.fny, self.fnx), size=3, mode="constant", cval=-np.inf
+        )
+
+    def _index(self, xy: F64 | F32, cell_m: float, ny: int, nx: int) -> tuple[NDArray[np.intp], ...]:
+        i = np.floor((xy[..., 1] - self.y0) / cell_m).astype(np.intp)
+        j = np.floor((xy[..., 0] - self.x0) / cell_m).astype(np.intp)
+        ok = (i >= 0) & (i < ny) & (j >= 0) & (j < nx)
+        return np.where(ok, i, 0), np.where(ok, j, 0), ok
+
+    def _lowest(self, pts: F32) -> F64:
+        i, j, ok = self._index(pts[:, :2], HEIGHT_CELL_M, self.ny, self.nx)
+        low = np.full(self.ny * self.nx, np.inf)
+        np.minimum.at(low, (i * self.nx + j)[ok], pts[ok, 2])
+        low[~np.isfinite(low)] = np.nan
+        return low.reshape(self.ny, self.nx)
+
+    def ground_at(self, xy: F64) -> F64:
+        """(N,) ground height [m] of base-frame points (N, 2); NaN where none was measured near."""
+        i, j, ok = self._index(xy, HEIGHT_CELL_M, self.ny, self.nx)
+        return np.where(ok, self.ground[i, j], np.nan)
+
+    def surface_at(self, xy: F64) -> F64:
+        i, j, ok = self._index(xy, self.res, self.fny, self.fnx)
+        top = np.where(ok, self.top[i, j], -np.inf)
+        g = self.ground_at(xy)
+        return np.fmax(top, np.where(np.isnan(g), -np.inf, g))
+
+    def visible(self, eye: F64, targets: F64) -> NDArray[np.bool_]:
+        """(N,) whether the straight line from `eye` (3,) to each target (N, 3) passes above every
+        surface on the way (from 0.3 m past the eye to 0.4 m short of the target).
+
+        A horizon per azimuth: along each ray of a fan of `AZIMUTH_STEP_DEG` from the eye, the
+        running maximum of the surfaces' slope seen from it, (surface - tol - eye z) / range; the
+        line to a target passes above a surface at range r_s exactly when that surface's slope is
+        below the target's, (target z - eye z) / range."""
+        d_xy = targets[:, :2] - eye[:2]
+        r_t = np.hypot(d_xy[:, 0], d_xy[:, 1])  # (N,)
+        if len(targets) == 0:
+            return np.ones(0, bool)
+        az_t = np.arctan2(d_xy[:, 1], d_xy[:, 0])
+        step = math.radians(AZIMUTH_STEP_DEG)
+        b0 = math.floor(float(az_t.min()) / step)
+        b_t = np.floor(az_t / step).astype(np.intp) - b0
+        az = (np.arange(int(b_t.max()) + 1) + b0 + 0.5) * step  # (A,) bin centres
+        r = np.arange(0.3, float(r_t.max()), self.res)  # (S,) ranges sampled
+        if r.size == 0:
+            return np.ones(len(targets), bool)
+        q = eye[:2] + r[None, :, None] * np.stack([np.cos(az), np.sin(az)], axis=-1)[:, None, :]  # (A, S, 2)
+        slope = (self.surface_at(q.reshape(-1, 2)).reshape(q.shape[:2]) - OCCLUSION_TOL_M - eye[2]) / r
+        horizon = np.maximum.accumulate(slope, axis=1)  # (A, S) highest slope up to each range
+        k = np.floor((r_t - 0.4 - 0.3) / self.res).astype(np.intp)  # last sample short of the target
+        h = np.where(k >= 0, horizon[b_t, np.clip(k, 0, r.size - 1)], -np.inf)
+        return h <= (targets[:, 2] - eye[2]) / np.maximum(r_t, 1e-6)
+
+
+def _fan_cells(resolution_m: float) -> F64:
+    """(M, 2) base-frame centres of the ground cells a view votes for."""
+    gx, gy = np.meshgrid(
+        np.arange(FAN_X_M[0], FAN_X_M[1], resolution_m),
+        np.arange(-FAN_Y_M, FAN_Y_M, resolution_m),
+        indexing="ij",
+    )
+    return np.stack([gx.ravel(), gy.ravel()], axis=1)
 
 
 def build_drive_map(
@@ -342,24 +507,22 @@ def build_drive_map(
     intake = IntakeSettings.from_config(cfg)
     canopy = cfg.elevation.canopy_factor * cfg.robot.height_m
     cam = CameraModel.from_config(cfg.camera)
-    # Ground cells a view votes for: a fan of points on z = 0, 2-15 m ahead (base frame).
-    gx, gy = np.meshgrid(np.arange(2.0, 15.0, res), np.arange(-12.0, 12.0, res), indexing="ij")
-    ground = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=1)
-    proj = cam.project(ground)
-    fan = ground[proj.valid]
-    fan_uv = np.round(proj.uv[proj.valid]).astype(int)
+    eye = cam.center_robot
+    # Ground cells a view votes for, 2-15 m ahead (base frame), placed on the measured ground.
+    fan = _fan_cells(res)
+    fan = fan[np.hypot(*(fan - eye[:2]).T) > 0.5]
     ground_ok = src.meaning.votes_for_ground
+    recent: deque[tuple[float, F64, F32]] = deque()  # (stamp, odometry xy (N, 2), z (N,)) of scans
     for m in read_messages(paths, topics=list(names), start_ns=log_lo, end_ns=log_hi):
         kind = names[m.topic]
         try:
             msg = topics[kind].decode(m.cdr_bytes, m.ros_type)
         except MessageError:
             continue
-        if window_s is not None and not window_s[0] <= msg.stamp_s <= window_s[1]:
-            continue
         pose = traj.pose_at(msg.stamp_s)
         if pose is None:
             continue
+        in_window = window_s is None or window_s[0] <= msg.stamp_s <= window_s[1]
         if kind == "lidar":
             try:
                 T = frames.base_from(msg.frame_id)
@@ -368,7 +531,13 @@ def build_drive_map(
             pts = lidar_intake(msg.points, T, intake)[0]
             near = np.hypot(pts[:, 0], pts[:, 1]) <= lab.cloud_max_range_m
             pts = pts[near & (pts[:, 2] <= canopy)]
-            i, j, inside = dmap.cells(_odom_xy(pts, pose))
+            odom_xy = _odom_xy(pts, pose)
+            recent.append((msg.stamp_s, odom_xy, pts[:, 2].copy()))
+            while recent and recent[0][0] < msg.stamp_s - VIEW_SCANS_S - 0.5:
+                recent.popleft()
+            if not in_window:
+                continue  # (a scan just before the window still places the first views' votes)
+            i, j, inside = dmap.cells(odom_xy)
             flat_idx = (i * w + j)[inside]
             cell, lo_z, hi_z, count = _per_cell(flat_idx, pts[inside, 2])
             returns.ravel()[cell] += count.astype(np.int32)
@@ -377,17 +546,48 @@ def build_drive_map(
             flat_votes.ravel()[cell[(span <= lab.recorded_step_m) & (count >= 2)]] += 1
             if progress is not None:
                 progress(1)
-        else:
-            ids = src.ids(msg)
-            if ids.shape != (cam.height_px, cam.width_px):
-                continue
-            c = ids[fan_uv[:, 1], fan_uv[:, 0]].astype(np.intp)
+        elif in_window:
+            cells, c = _view_votes(src.ids(msg), cam, eye, fan, recent, msg.stamp_s, pose, res)
             ok = c < n_cls
             ok[ok] = ground_ok[c[ok]]
-            i, j, inside = dmap.cells(base_to_world(fan[:, :2], pose))
+            i, j, inside = dmap.cells(base_to_world(cells, pose))
             sel = inside & ok
             np.add.at(votes, (i[sel], j[sel], c[sel]), 1)
     return dmap
+
+
+def _view_votes(
+    ids: NDArray[np.integer],
+    cam: CameraModel,
+    eye: F64,
+    fan: F64,
+    recent: Iterable[tuple[float, F64, F32]],
+    stamp_s: float,
+    pose: tuple[float, float, float],
+    resolution_m: float,
+) -> tuple[F64, NDArray[np.intp]]:
+    """One view's votes: (M, 2) base-frame fan cells and (M,) the class id of the pixel each one's
+    ground point lands in (`_ViewGround`); none without a scan in the last `VIEW_SCANS_S`."""
+    none = np.zeros((0, 2)), np.zeros(0, np.intp)
+    if ids.shape != (cam.height_px, cam.width_px):
+        return none
+    scans = []
+    for t, xy, z in recent:
+        if stamp_s - VIEW_SCANS_S <= t <= stamp_s + 0.05:
+            scans.append(np.concatenate([to_base(xy, pose), z[:, None]], axis=1).astype(np.float32))
+    if not scans:
+        return none
+    view = _ViewGround(scans, resolution_m)
+    if not view.has_height:
+        return none
+    z = view.ground_at(fan)
+    has = np.isfinite(z)
+    pts = np.concatenate([fan[has], z[has, None]], axis=1)  # (K, 3)
+    proj = cam.project(pts)
+    rows, cols = proj.pixel_indices()
+    sel = np.flatnonzero(proj.valid)
+    sel = sel[view.visible(eye, pts[sel])]
+    return pts[sel, :2], ids[rows[sel], cols[sel]].astype(np.intp)
 
 
 def _peek(paths: Sequence[Path], n: int = 2000) -> Iterable[Any]:
@@ -410,13 +610,15 @@ def build_samples(
     rng: np.random.Generator,
     emit: Callable[[dict[str, np.ndarray]], None],
     max_samples: int | None = None,
+    maps: LocalMapLog | None = None,
 ) -> int:
     """Stream the scans once more and emit one sample every `labels.sample_dt_s`; returns the count.
 
     The samples of each `labels.recorded_map_segment_s` share one local map, built from the scans
     and views stamped within `labels.recorded_map_window_s` around the segment (`build_drive_map`
     with a window): the futures are planned on what the robot saw around then, in an odometry
-    frame that has not drifted far."""
+    frame that has not drifted far. `maps` keeps each local map and which samples it labelled
+    (the label check, `semnav.replay.drive.compare_with_ground_truth`, reads them)."""
     from semnav.frames import TransformTable
 
     lab, d = cfg.labels, dims_from_config(cfg)
@@ -436,6 +638,8 @@ def build_samples(
                 grid, lab, cfg.robot, cfg.model.n_waypoints, cfg.model.waypoint_dt_s
             )
             local = _LocalMap(seg, dmap, labeller)
+            if maps is not None:
+                maps.add_map(seg, dmap)
         return local
 
     traversable_lut = np.append(~meaning.strict, True)  # UNSEEN: judged by height alone
@@ -468,10 +672,95 @@ def build_samples(
             t_next += lab.sample_dt_s
             if s is not None:
                 emit(s)
+                if maps is not None and local is not None:
+                    maps.add_sample(float(s["t_s"]), local.segment)
                 n += 1
                 if max_samples is not None and n >= max_samples:
                     return n
     return n
+
+
+class LocalMapLog:
+    """The local maps a drive's samples were labelled on (what the drive knew around each sample),
+    kept small: per map its origin, class per cell (UNSEEN where no view reached), whether any
+    LiDAR return fell in the cell, and the step test's obstacles; and per sample (by its `t_s`)
+    the map it was labelled on. Written beside the shards (`drive00_local_maps.npz`) for the label
+    check; training does not read it."""
+
+    def __init__(self, resolution_m: float) -> None:
+        self.resolution_m = resolution_m
+        self.maps: dict[int, dict[str, np.ndarray]] = {}
+        self.sample_t_s: list[float] = []
+        self.sample_segment: list[int] = []
+
+    def add_map(self, segment: int, dmap: DriveMap) -> None:
+        self.maps[segment] = {
+            "origin_m": np.array(dmap.origin_m, np.float64),
+            "classes": dmap.classes,
+            "lidar": dmap.returns > 0,
+            "obstacle": dmap.obstacle,
+        }
+
+    def add_sample(self, t_s: float, segment: int) -> None:
+        self.sample_t_s.append(t_s)
+        self.sample_segment.append(segment)
+
+    def save(self, path: Path) -> Path:
+        arrays: dict[str, np.ndarray] = {
+            "resolution_m": np.float64(self.resolution_m),
+            "sample_t_s": np.array(self.sample_t_s, np.float64),
+            "sample_segment": np.array(self.sample_segment, np.int64),
+            "segments": np.array(sorted(self.maps), np.int64),
+        }
+        for seg, m in self.maps.items():
+            arrays.update({f"s{seg:05d}_{k}": v for k, v in m.items()})
+        np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
+        return path
+
+
+@dataclass(frozen=True)
+class SavedLocalMap:
+    """One local map as `LocalMapLog` saved it (odometry frame; rows along y, as `DriveMap`)."""
+
+    origin_m: tuple[float, float]
+    resolution_m: float
+    classes: NDArray[np.uint8]  # (H, W) UNSEEN where no view reached the cell
+    lidar: NDArray[np.bool_]  # (H, W) some return fell in the cell
+    obstacle: NDArray[np.bool_]  # (H, W) most scans saw a step there
+
+    @cached_property
+    def known(self) -> NDArray[np.bool_]:
+        """(H, W) cells the drive knew (`known_cells`: the labels' planner enters no other)."""
+        return known_cells(self.lidar, self.classes, self.resolution_m)
+
+    def cells(self, xy: F64) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
+        """(..., 2) odometry-frame points -> (i, j, inside), as `DriveMap.cells`."""
+        fi = np.floor((xy[..., 1] - self.origin_m[1]) / self.resolution_m)
+        fj = np.floor((xy[..., 0] - self.origin_m[0]) / self.resolution_m)
+        h, w = self.classes.shape
+        inside = (fi >= 0) & (fi < h) & (fj >= 0) & (fj < w)
+        return np.where(inside, fi, 0).astype(np.intp), np.where(inside, fj, 0).astype(np.intp), inside
+
+    def cell_xy(self, i: NDArray[np.integer], j: NDArray[np.integer]) -> F64:
+        r = self.resolution_m
+        return np.stack([self.origin_m[0] + (j + 0.5) * r, self.origin_m[1] + (i + 0.5) * r], axis=-1)
+
+
+def load_local_maps(path: Path) -> tuple[dict[int, SavedLocalMap], F64, NDArray[np.int64]]:
+    """(maps by segment, sample t_s (N,), sample segment (N,)) of a `LocalMapLog` file."""
+    with np.load(path, allow_pickle=False) as z:
+        res = float(z["resolution_m"])
+        maps = {
+            int(seg): SavedLocalMap(
+                tuple(float(v) for v in z[f"s{seg:05d}_origin_m"]),  # type: ignore[arg-type]
+                res,
+                z[f"s{seg:05d}_classes"],
+                z[f"s{seg:05d}_lidar"],
+                z[f"s{seg:05d}_obstacle"],
+            )
+            for seg in z["segments"]
+        }
+        return maps, z["sample_t_s"], z["sample_segment"]
 
 
 class _LocalMap(NamedTuple):
@@ -679,16 +968,19 @@ def _label_drive(
             if len(samples) >= cfg.labels.samples_per_shard:
                 flush()
 
-        n = build_samples(files, cfg, traj, dmap.meaning, k, rng, emit, max_samples)
+        maps = LocalMapLog(dmap.resolution_m)
+        n = build_samples(files, cfg, traj, dmap.meaning, k, rng, emit, max_samples, maps)
     if samples:
         flush()
     png = save_drive_png(dmap, traj, out / f"drive{k:02d}_map.png")
+    local_maps = maps.save(out / f"drive{k:02d}_local_maps.npz")
     info = {
         "recording": [str(f) for f in files],
         "samples": n,
         "duration_s": round(float(traj.t_s[-1] - traj.t_s[0]), 2),
         "distance_m": round(float(traj.s_m[-1]), 1),
         "map_png": png.name,
+        "local_maps": local_maps.name,
         "classes_from": dmap.classes_from,
     }
     return info, shards, dmap.meaning
