@@ -85,13 +85,12 @@ class FootprintMap:
     source: ElevationMap | None = field(default=None, repr=False, compare=False)  # for `hole`
 
     @cached_property
-    def hole(self) -> NDArray[np.bool_] | None:
-        """(n_x, n_y) hole footprints (`hole_map`, and drops seen into); None without the LiDAR's
-        geometry. Computed on first use (unknown.mode holes only)."""
+    def _drops(self) -> tuple[NDArray[np.bool_], NDArray[np.bool_]] | None:
+        """(drop cells `gap_cells`, footprints with a drop seen into); None without the LiDAR's geometry."""
         emap = self.source
         if emap is None or emap.ring_step_rad <= 0 or emap.sensor_z_m <= 0:
             return None
-        hole = hole_map(emap, self.z_max_m, self.footprint_m)
+        seen = np.zeros(emap.shape, np.bool_)
         if emap.low_m is not None:
             # A drop seen: the footprint's lowest return far below its highest and below the
             # ground plane (a ditch whose floor or far wall the beams reach).
@@ -99,22 +98,34 @@ class FootprintMap:
             kernel = np.ones((self.kernel_cells, self.kernel_cells), np.uint8)
             low = cv2.erode(np.where(np.isnan(emap.low_m), highest, emap.low_m).astype(np.float32), kernel)
             with np.errstate(invalid="ignore"):
-                hole |= (low < -DROP_M) & (self.z_max_m - low > DROP_M)
-        return hole
+                seen = (low < -DROP_M) & (self.z_max_m - low > DROP_M)
+        return gap_cells(emap), seen
+
+    @cached_property
+    def hole(self) -> NDArray[np.bool_] | None:
+        """(n_x, n_y) hole footprints: those holding a drop cell (`hole_map`), and those with a drop
+        seen into; None without the LiDAR's geometry. Computed on first use (unknown.mode holes only)."""
+        drops = self._drops
+        if drops is None:
+            return None
+        gap, seen = drops
+        kernel = np.ones((self.kernel_cells, self.kernel_cells), np.uint8)
+        return cv2.dilate(gap.view(np.uint8), kernel).astype(np.bool_) | seen
 
     @cached_property
     def hole_cells(self) -> NDArray[np.bool_] | None:
-        """(n_x, n_y) the map cells of the holes `hole` found: the cells its hole footprints cover
-        that hold no return or one far below the ground plane (a ditch's floor), for the local
-        planner's obstacle map (which tests the robot's centre against a clearance, not a
-        footprint). None where `hole` is None."""
-        hole = self.hole
-        if hole is None or self.source is None:
+        """(n_x, n_y) the map cells of the holes `hole` found, for the local planner's obstacle map
+        (which tests the robot's centre against a clearance, not a footprint): the drop cells, and
+        the cells a footprint with a drop seen into covers that hold no return or one far below the
+        ground plane (a ditch's floor). None where `hole` is None."""
+        drops = self._drops
+        if drops is None or self.source is None:
             return None
+        gap, seen = drops
         kernel = np.ones((self.kernel_cells, self.kernel_cells), np.uint8)
-        covered = cv2.dilate(hole.view(np.uint8), kernel).astype(np.bool_)
+        covered = cv2.dilate(seen.view(np.uint8), kernel).astype(np.bool_)
         with np.errstate(invalid="ignore"):
-            return covered & ~(self.source.height_m > -DROP_M)  # NaN (no return) counts
+            return gap | (covered & ~(self.source.height_m > -DROP_M))  # NaN (no return) counts
 
 
 def footprint_max_map(emap: ElevationMap, footprint_m: float) -> FootprintMap:
@@ -149,71 +160,155 @@ def footprint_max_map(emap: ElevationMap, footprint_m: float) -> FootprintMap:
 
 
 @njit
-def _hole_kernel(h, z_fp, x0, y0, res, sx, sy, H, r_lo2, r_hi2, out):  # pragma: no cover - compiled
-    """Per footprint centre with no return in the band: walk back toward the sensor over the map's
-    cells; a known cell of height z_o at range r_o shadows ground out to r_o H / (H - z_o)."""
+def _ray_cell(x0, y0, res, sx, sy, ux, uy, rr, n_x, n_y):  # pragma: no cover - compiled
+    """(i, j) of the map cell at range rr along the unit ray (ux, uy) from the sensor; (-1, -1) off the map."""
+    ci = int(np.floor((sx + rr * ux - x0) / res))
+    cj = int(np.floor((sy + rr * uy - y0) / res))
+    if 0 <= ci < n_x and 0 <= cj < n_y:
+        return ci, cj
+    return -1, -1
+
+
+@njit
+def _gap_kernel(h, x0, y0, res, sx, sy, H, d_el, r_lo, r_hi, reach, tol, out):  # pragma: no cover - compiled
+    """Per unknown cell in the band: the gap along its ray, from the last known cell before it (N,
+    range r_n, height z_n) to the first one after it (F, r_f); a drop where that gap is longer than
+    the level ground's ring spacing allows, the ground beyond comes back up to z_n, and no known
+    cell in front hides the ground there (each casts its line of sight over the ground
+    interpolated from N to the far side)."""
     n_x, n_y = h.shape
+    step = 0.5 * res
     for i in range(n_x):
         for j in range(n_y):
             out[i, j] = False
-            if not np.isnan(z_fp[i, j]):
+            if not np.isnan(h[i, j]):
                 continue
             dx = x0 + (i + 0.5) * res - sx
             dy = y0 + (j + 0.5) * res - sy
-            r2 = dx * dx + dy * dy
-            if not (r_lo2 < r2 <= r_hi2):
+            r = np.sqrt(dx * dx + dy * dy)
+            if not (r_lo < r <= r_hi):
                 continue
-            r = np.sqrt(r2)
-            n_steps = int(r / (0.5 * res))
-            shadow = False
-            for q in range(1, n_steps):
-                f = 1.0 - q * 0.5 * res / r
-                ci = int(np.floor((sx + f * dx - x0) / res))
-                cj = int(np.floor((sy + f * dy - y0) / res))
-                if not (0 <= ci < n_x and 0 <= cj < n_y):
-                    continue
-                zo = h[ci, cj]
-                if np.isnan(zo):
-                    continue
-                if zo >= H or r <= f * r * H / (H - zo) + res:
-                    shadow = True
+            ux, uy = dx / r, dy / r
+            rn, zn = -1.0, np.nan  # N: the last known cell before this one
+            rr = r - step
+            while rr > step:
+                ci, cj = _ray_cell(x0, y0, res, sx, sy, ux, uy, rr, n_x, n_y)
+                if ci >= 0 and not np.isnan(h[ci, cj]):
+                    rn, zn = rr, h[ci, cj]
                     break
-            out[i, j] = not shadow
+                rr -= step
+            if rn < 0 or zn >= H:
+                continue
+            grade = 0.0  # the ground's rise per metre toward N, from a known cell ~1 m before it
+            rr = rn - 0.8
+            while rr > max(rn - 2.0, step):
+                ci, cj = _ray_cell(x0, y0, res, sx, sy, ux, uy, rr, n_x, n_y)
+                if ci >= 0 and not np.isnan(h[ci, cj]):
+                    grade = min(max((zn - h[ci, cj]) / (rn - rr), -0.3), 0.3)
+                    break
+                rr -= step
+            rf = -1.0  # F: the first known cell after it
+            rr = r + step
+            while rr <= r + reach:
+                ci, cj = _ray_cell(x0, y0, res, sx, sy, ux, uy, rr, n_x, n_y)
+                if ci < 0:
+                    break
+                if not np.isnan(h[ci, cj]):
+                    rf = rr
+                    break
+                rr += step
+            if rf < 0:
+                continue  # no far side seen (the world's edge, out of range): no drop to tell
+            dive = (H - zn) / rn + grade  # the beam's descent relative to the ground at N
+            if dive <= 0.02:
+                continue  # grazing: the rings may lie any distance apart
+            spacing = rn * d_el / dive  # ring spacing on that ground [m]
+            if rf - rn <= 2.0 * spacing + 2.0 * res:
+                continue  # one missing ring at most: ground
+            # The ground beyond, were there no drop: the highest return within 0.5 m past F, against
+            # the ground at N carried on at its grade.
+            ok = False
+            zr = -np.inf
+            rr = rf
+            while rr <= rf + 0.5:
+                ci, cj = _ray_cell(x0, y0, res, sx, sy, ux, uy, rr, n_x, n_y)
+                if ci >= 0 and not np.isnan(h[ci, cj]):
+                    ok = ok or h[ci, cj] >= zn + grade * (rr - rn) - tol
+                    zr = max(zr, h[ci, cj])
+                rr += step
+            if not ok:
+                continue  # the ground falls away (a crest, a shadow behind an obstacle's top)
+            zg = zn + (zr - zn) * (r - rn) / (rf - rn)  # the ground here, were it there
+            hidden = False
+            rr = rn
+            while rr > step:
+                ci, cj = _ray_cell(x0, y0, res, sx, sy, ux, uy, rr, n_x, n_y)
+                if ci >= 0:
+                    zo = h[ci, cj]
+                    if not np.isnan(zo) and (zo >= H or H - (H - zo) * r / rr >= zg - res):
+                        hidden = True
+                        break
+                rr -= step
+            out[i, j] = not hidden
 
 
-def hole_map(emap: ElevationMap, z_fp: NDArray[np.float32], footprint_m: float) -> NDArray[np.bool_]:
-    """Negative obstacles from the LiDAR alone (ours): (n_x, n_y) footprint centres whose whole
-    footprint has no return although the LiDAR must have put one there on level ground, and no
-    known cell in front casts a shadow over it.
+#: Unknown cells along a ray are looked through this far for the far side of a drop [m].
+GAP_REACH_M = 3.0
+#: A drop cell needs this many drop cells in its 5x5 cells (itself included).
+GAP_MIN_CELLS = 6
+#: The ground beyond a drop comes back to within this of the near side's height [m].
+GAP_TOL_M = 0.15
 
-    On level ground a spinning LiDAR at height H lays its rings r^2 d_el / H apart at range r: past
-    its blind ring (`ElevationMap.blind_m`) and while that spacing is under 0.8 d_foot, every
-    footprint holds returns. A footprint without any is then either in an obstacle's shadow (a
-    known cell of height z_o at range r_o hides the ground out to r_o H / (H - z_o)) or a drop: a
-    hole or ditch whose ground lies below the beams' reach, which shows only as missing returns
-    beyond its rim.
+
+def gap_cells(emap: ElevationMap) -> NDArray[np.bool_]:
+    """(n_x, n_y) unknown cells that lie in a drop (ours): cells the LiDAR would have put a ring
+    on, had the ground been there.
+
+    On level ground a spinning LiDAR at height H lays its rings r^2 d_el / (H - z) apart at range
+    r on ground at height z. Along each ray from the sensor, a run of unknown cells from the last
+    return before it (N) to the first one after (F) longer than two ring spacings is a drop
+    (a hole or ditch whose near rim is N and whose far wall or far rim is F) when the ground past F
+    comes back up to N's height (within `GAP_TOL_M`: not a slope falling away, nor the ground
+    behind an obstacle whose top is N) and no known cell in front hides it (a line of sight over
+    the ground interpolated between N and the far side). Only past the blind ring and while the
+    ring spacing stays under 0.8 d_foot at 0.9 m (`hole_map`'s band). A hole narrower than the
+    robot's footprint counts as well: the footprint-wide "no return at all" test never sees it.
     """
     H = float(emap.sensor_z_m)
-    r_lo = float(emap.blind_m) + footprint_m / 2.0
-    r_hi = float(np.sqrt(0.8 * footprint_m * H / emap.ring_step_rad))
     out = np.zeros(emap.shape, np.bool_)
-    if r_hi <= r_lo:
+    if H <= 0 or emap.ring_step_rad <= 0:
         return out
+    r_lo = float(emap.blind_m) + emap.resolution_m
+    r_hi = float(np.sqrt(0.8 * 0.9 * H / emap.ring_step_rad))
     sx, sy = emap.sensor_xy_m
-    _hole_kernel(
-        np.ascontiguousarray(emap.height_m),
-        np.ascontiguousarray(z_fp),
+    _gap_kernel(
+        np.ascontiguousarray(emap.height_m, dtype=np.float32),
         float(emap.origin_m[0]),
         float(emap.origin_m[1]),
         float(emap.resolution_m),
         float(sx),
         float(sy),
         H,
-        r_lo * r_lo,
-        r_hi * r_hi,
+        float(emap.ring_step_rad),
+        r_lo,
+        r_hi,
+        GAP_REACH_M,
+        GAP_TOL_M,
         out,
     )
-    return out
+    # A lone gap cell is a cell the support rule left unknown, or a dropped return: a drop holds
+    # several within 0.25 m (a 0.6 m ditch, the narrowest the worlds hold, ~40 % of its cells).
+    near = cv2.boxFilter(out.view(np.uint8), cv2.CV_16U, (5, 5), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    return out & (near >= GAP_MIN_CELLS)
+
+
+def hole_map(emap: ElevationMap, z_fp: NDArray[np.float32], footprint_m: float) -> NDArray[np.bool_]:
+    """Negative obstacles from the LiDAR alone (ours): (n_x, n_y) footprint centres whose footprint
+    holds a drop cell (`gap_cells`). `z_fp` is unused (kept for the callers' signature)."""
+    del z_fp
+    n = max(1, 2 * round(footprint_m / emap.resolution_m / 2.0 - 0.5) + 1)
+    cells = gap_cells(emap)
+    return cv2.dilate(cells.view(np.uint8), np.ones((n, n), np.uint8)).astype(np.bool_)
 
 
 @dataclass(frozen=True)
@@ -350,6 +445,8 @@ def _filter_kernel(
                     max_tan[k] = rise / d
                 steep = rise > tan_max * d
                 why = 2 if from_face else 1
+                if not steep and mode == _HOLES and in_hole:
+                    steep, why = True, 5  # a drop cell in a footprint that holds returns too
             else:
                 r2 = x * x + y * y
                 steep = (
