@@ -384,9 +384,10 @@ class ElevationConfig(Section):
 class UnknownPolicy(Section):
     """What an unknown elevation cell means to the collision filter."""
 
-    # holes: unknown footprints block where the LiDAR must have seen level ground and no known
-    # obstacle shadows them (semnav.selection.collision.hole_map: a hole or ditch), and the same
-    # hole cells are obstacles of the local planner's map (semnav.control.obstacles)
+    # holes: footprints holding a drop block: along a ray, unseen ground longer than two ring
+    # spacings whose far side comes back up and that no line of sight hides
+    # (semnav.selection.collision.gap_cells: a hole or ditch), and the same hole cells are
+    # obstacles of the local planner's map (semnav.control.obstacles)
     mode: Literal["free", "blocked", "blocked_beyond", "blocked_near", "holes"] = "free"
     range_m: float = Field(12.0, gt=0)  # for blocked_beyond: unknown cells farther than this block
     # for blocked_near: unknown footprints at near_m[0] < r <= near_m[1] from the robot block. There

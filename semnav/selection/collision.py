@@ -45,9 +45,9 @@ How this module applies the equation
   ``blocked_near`` makes them collide between ``near_m[0]`` and ``near_m[1]`` from the robot, where
   the LiDAR sees flat ground in every footprint, so that a footprint with no return is a drop
   (a hole, a ditch: a negative obstacle shows only as the shadow beyond its rim) or the shadow of
-  an obstacle; ``holes`` makes them collide where `hole_map` finds a drop (a footprint the LiDAR
-  must have put a return in on level ground, with no obstacle in front to shadow it). Points off
-  the map are unknown.
+  an obstacle; ``holes`` makes a footprint collide where `hole_map` finds a drop in it (cells the
+  LiDAR would have put a ring on had the ground been there, `gap_cells`), known or not: a hole
+  narrower than the footprint leaves returns around it. Points off the map are unknown.
 * Only climbs are tested (theta > theta_max, signed as in the paper); drops are not.
 """
 
@@ -298,7 +298,9 @@ def gap_cells(emap: ElevationMap) -> NDArray[np.bool_]:
     )
     # A lone gap cell is a cell the support rule left unknown, or a dropped return: a drop holds
     # several within 0.25 m (a 0.6 m ditch, the narrowest the worlds hold, ~40 % of its cells).
-    near = cv2.boxFilter(out.view(np.uint8), cv2.CV_16U, (5, 5), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    near = cv2.boxFilter(
+        out.view(np.uint8), cv2.CV_16U, (5, 5), normalize=False, borderType=cv2.BORDER_CONSTANT
+    )
     return out & (near >= GAP_MIN_CELLS)
 
 

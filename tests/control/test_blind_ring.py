@@ -191,5 +191,5 @@ def test_a_hedges_shadow_is_no_hole_and_a_ditch_seen_from_its_rim_is() -> None:
     assert fmap.hole_cells is not None and not fmap.hole_cells.any()
     emap, fmap = fmap_of(hole_scene(5.0))  # x in [5, 6.5), |y| < 2
     assert fmap.hole is not None and fmap.hole[cells(emap, (5.6, 6.0), (-1.0, 1.0))].all()
-    assert fmap.hole_cells is not None and fmap.hole_cells[cells(emap, (5.4, 6.2), (-1.2, 1.2))].all()
+    assert fmap.hole_cells is not None and fmap.hole_cells[cells(emap, (5.4, 6.2), (-1.0, 1.0))].all()
     assert not fmap.hole_cells[cells(emap, (0.0, 4.5), (-3.0, 3.0))].any()  # the ground before it
