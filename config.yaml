@@ -125,7 +125,8 @@ collision:
   unknown:
     # free | blocked | blocked_beyond | blocked_near | holes (LiDAR-only drops; also the local
     # planner's obstacle cells). Not the default yet: sem-navae on the 5 default routes x 1 gave
-    # SR 1.00 with free, 0.80 with holes (a hole collision on route 4; docs/EVAL.md)
+    # SR 1.00 with free, 0.80 with holes (drop cells, 5a0ff04: no hole collision, route 3 into
+    # the world edge, 230 safety stops on route 2; docs/ARCHITECTURE.md "Holes")
     mode: free
     range_m: 12.0
     near_m: [3.0, 7.0]
