@@ -61,6 +61,10 @@ from semnav.soak.procs import (
 #: host (docs/RELIABILITY.md): peaks of 404-444 MB under floods (the 10-minute soak: 444 MB under
 #: the 450 MB bound it then had; 480 leaves headroom on a loaded CI host); the old code, 587 MB.
 RSS_CEILING_MB = 480.0
+#: ... and at most this much above the runtime's RSS before the floods [MB]: up to 64 MiB of recorder
+#: queue and the clouds in flight. What start-up itself takes varies with the host and the code (a
+#: fresh-clone CI run here started at 391 MB and peaked 119 MB above it); the old code rose 248 MB.
+RSS_GROWTH_MB = 160.0
 #: RSS may rise this much from the soak's first half to its second [MB]: "levels off".
 RSS_LEVEL_MB = 30.0
 LEVEL_MIN_S = 120.0  # ... judged in soaks at least this long [s]
@@ -541,9 +545,10 @@ class Soak:
         self.row(
             8, f"floods cannot grow memory ({self.soak_s / 60:g} min, {sent.get('flood', 0)} x 3.1 MB clouds)",
             f"RSS {rss_before:.0f} MB before, peak {peak:.0f} MB, 2nd half - 1st half {rise:+.0f} MB",
-            f"peak <= {self.rss_ceiling_mb:.0f} MB, "
+            f"peak <= {self.rss_ceiling_mb:.0f} MB or <= {RSS_GROWTH_MB:.0f} MB above before, "
             + (f"rise <= {RSS_LEVEL_MB:.0f} MB" if levels else f"rise judged from {LEVEL_MIN_S / 60:g} min"),
-            peak <= self.rss_ceiling_mb and (rise <= RSS_LEVEL_MB or not levels),
+            (peak <= self.rss_ceiling_mb or peak - rss_before <= RSS_GROWTH_MB)
+            and (rise <= RSS_LEVEL_MB or not levels),
             "tests/drivers/test_zenoh_sensors.py::test_samples_are_handled_on_zenohs_thread_and_never_queued_"
             "behind_a_stall; tests/test_soak.py",
         )  # fmt: skip
