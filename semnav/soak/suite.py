@@ -117,14 +117,16 @@ class CmdLog:
 
 
 class NotifySocket:
-    """A systemd notify socket: the runtime's READY=1 / WATCHDOG=1 datagrams, with receive times."""
+    """A systemd notify socket: the runtime's READY=1 / WATCHDOG=1 datagrams, with receive times.
+    `address` is a path, or `@name` for an abstract socket (as systemd may give)."""
 
-    def __init__(self, path: Path):
-        self.path = path
+    def __init__(self, address: str | Path):
+        self.address = str(address)
+        bind_to = b"\0" + self.address[1:].encode() if self.address.startswith("@") else self.address
         self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-        self.sock.bind(str(path))
-        self.sock.settimeout(0.2)
-        self.messages: list[tuple[float, str]] = []
+        self.sock.bind(bind_to)
+        self.sock.settimeout(0.05)
+        self.received: list[tuple[float, list[str]]] = []  # (monotonic s, the datagram's fields)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
@@ -137,14 +139,20 @@ class NotifySocket:
                 continue
             except OSError:
                 return
-            self.messages.append((time.monotonic(), data.decode(errors="replace")))
+            self.received.append((time.monotonic(), data.decode(errors="replace").split("\n")))
+
+    def times_of(self, field: str) -> list[float]:
+        return [t for t, fields in self.received if field in fields]
+
+    def fields(self) -> list[str]:
+        return [f for _, fields in self.received for f in fields]
 
     def pings(self) -> list[float]:
-        return [t for t, m in self.messages if "WATCHDOG=1" in m.split("\n")]
+        return self.times_of("WATCHDOG=1")
 
     def close(self) -> None:
         self._stop.set()
-        self._thread.join(timeout=1.0)
+        self._thread.join(timeout=2.0)
         self.sock.close()
 
 
@@ -328,7 +336,7 @@ class Soak:
         self.record = self.workdir / "run.mcap"
         if self.record.exists():
             self.record.unlink()
-        env = dict(os.environ, NOTIFY_SOCKET=str(self.notify.path), WATCHDOG_USEC=str(int(WATCHDOG_S * 1e6)))
+        env = dict(os.environ, NOTIFY_SOCKET=self.notify.address, WATCHDOG_USEC=str(int(WATCHDOG_S * 1e6)))
         self.stderr_path = self.workdir / "run.stderr"
         self._stderr = open(self.stderr_path, "w")  # noqa: SIM115 - closed in _close
         self.run = semnav(
@@ -643,7 +651,7 @@ class Soak:
         )  # fmt: skip
         pings = [t for t in self.notify.pings() if t < t_sig]
         gaps = [b - a for a, b in itertools.pairwise(pings)]
-        ready = any("READY=1" in m for _, m in self.notify.messages)
+        ready = bool(self.notify.times_of("READY=1"))
         self.row(
             10, "watchdog pinged while running (Type=notify, WatchdogSec)",
             f"READY={int(ready)}, {len(pings)} pings, longest gap {max(gaps, default=math.nan):.2f} s",

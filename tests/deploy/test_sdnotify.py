@@ -5,8 +5,6 @@ from __future__ import annotations
 import asyncio
 import itertools
 import os
-import socket
-import threading
 import time
 import uuid
 from pathlib import Path
@@ -14,42 +12,11 @@ from pathlib import Path
 import pytest
 
 from runtime.sdnotify import Notifier
+from semnav.soak.suite import NotifySocket
 
 
-class FakeSystemd:
-    """A datagram socket standing in for systemd's notify socket; records (monotonic time, fields)."""
-
-    def __init__(self, address: str):
-        self.address = address
-        bind_to = b"\0" + address[1:].encode() if address.startswith("@") else address
-        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-        self.sock.bind(bind_to)
-        self.sock.settimeout(0.05)
-        self.received: list[tuple[float, list[str]]] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data = self.sock.recv(4096)
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            self.received.append((time.monotonic(), data.decode().split("\n")))
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(2.0)
-        self.sock.close()
-
-    def times_of(self, field: str) -> list[float]:
-        return [t for t, fields in self.received if field in fields]
-
-    def fields(self) -> list[str]:
-        return [f for _, fields in self.received for f in fields]
+class FakeSystemd(NotifySocket):
+    """systemd's notify socket, faked: the reliability suite's (semnav.soak.suite.NotifySocket)."""
 
 
 @pytest.fixture
