@@ -194,6 +194,9 @@ class ElevationState:
     # `footprint_max_map` of `map`, with its hole map, computed once by the observation task
     # (None: hand-made; `footprint_of` computes it)
     footprint: FootprintMap | None = None
+    # unknown.mode holes: the hole cells found by this scan and remembered from earlier ones
+    # (`semnav.control.obstacles.remember_holes`), counted in `footprint` and `obstacles`
+    holes: ObstacleMap | None = None
 
 
 def footprint_of(elev: ElevationState, footprint_m: float) -> FootprintMap:

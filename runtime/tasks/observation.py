@@ -38,7 +38,7 @@ from runtime.state import (
 )
 from runtime.task import Task
 from semnav.config.schema import RootConfig
-from semnav.control.obstacles import obstacle_map_from_elevation
+from semnav.control.obstacles import grow_holes, obstacle_map_from_elevation, remember_holes
 from semnav.frames import TransformTable
 from semnav.geometry import (
     EARTH_RADIUS_M,
@@ -232,12 +232,34 @@ class ObservationTask(Task):
             # One footprint map (and hole map) per scan, for the collision filter's tasks and the
             # local planner's obstacle map alike.
             fmap = footprint_max_map(emap, self.cfg.robot.footprint_m)
-            holes = fmap.hole_cells if self.cfg.collision.unknown.mode == "holes" else None
+            unknown = self.cfg.collision.unknown
+            found = fmap.hole_cells if unknown.mode == "holes" else None
+            hole_mem = None
+            if found is not None:  # holes stay while they pass through the blind ring
+                old_holes = prev.holes if prev is not None else None
+                hole_mem = remember_holes(
+                    found, emap, scan_h, fmap.ground_m, pose, old_holes, now, unknown.hole_memory_s
+                )
+                fmap = fmap.with_remembered(hole_mem.obstacle)
             prev_om = prev.obstacles if prev is not None else None
             omap = obstacle_map_from_elevation(
-                emap, scan_h, pose, prev_om, now, ecfg.memory_s, self.cfg.collision.face_min_m, holes
+                emap,
+                scan_h,
+                pose,
+                prev_om,
+                now,
+                ecfg.memory_s,
+                self.cfg.collision.face_min_m,
+                None
+                if hole_mem is None
+                else grow_holes(
+                    hole_mem.obstacle,
+                    emap.resolution_m,
+                    self.cfg.robot.footprint_m,
+                    self.cfg.planner.clearance_m,
+                ),
             )
-            elev = ElevationState(emap, omap, pose, now, seen, fmap)
+            elev = ElevationState(emap, omap, pose, now, seen, fmap, hole_mem)
         return obs, elev
 
     def _route_target(

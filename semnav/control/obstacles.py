@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from semnav.geometry import Pose2D
 from semnav.jit import njit, warms
+from semnav.selection.collision import DROP_M, GAP_MIN_CELLS, drop_band
 
 if TYPE_CHECKING:
     from semnav.selection.elevation import ElevationMap
@@ -213,6 +214,99 @@ def obstacle_map_from_elevation(
     if hole_cells is not None:
         om.obstacle[hole_cells] = True  # their tops stay NaN (none known)
     return remember_obstacles(om, scan_height_m, old, now, memory_s, step_m)
+
+
+def remember_holes(
+    cells: NDArray[np.bool_],
+    emap: ElevationMap,
+    scan_height_m: NDArray[np.floating],
+    ground_m: NDArray[np.floating],
+    pose: Pose2D,
+    old: ObstacleMap | None,
+    now: float,
+    memory_s: float,
+) -> ObstacleMap:
+    """The hole cells of this scan (`cells`, `FootprintMap.hole_cells`) and those earlier scans
+    found within `memory_s`, moved with odometry into `emap`'s grid (`remember_obstacles`).
+
+    A remembered cell stays until this scan (`scan_height_m`, its own returns) shows ground there:
+    a return at ground level (above `ground_m`, the ground around it, less `DROP_M`) in the cell,
+    or, where the scan would have found the hole (`drop_band`) and did not, one within 0.2 m (the
+    rings on level ground leave the cells between them empty). A return from a hole's floor or
+    far wall does not free it; nor does anything inside the blind ring, which no scan sees. What
+    is left in pieces (fewer than `GAP_MIN_CELLS` in 5x5 cells) goes too, as a lone drop cell does.
+    """
+    x0, y0 = emap.origin_m
+    res = emap.resolution_m
+    seen = np.full(cells.shape, -np.inf, np.float32)
+    if old is not None and old.seen_s is not None and memory_s > 0:
+        seen = _warp_seen(old, pose, x0, y0, res, cells.shape)
+        seen[seen < np.float32(now - memory_s)] = -np.inf
+    seen[cells] = np.float32(now)
+    nan = np.full(cells.shape, np.nan, np.float32)
+    mem = with_obstacles(ObstacleMap(cells, x0, y0, res, pose), seen > -np.inf, seen, nan)
+    if not (mem.obstacle & ~cells).any():
+        return mem
+    scan_h = np.asarray(scan_height_m, np.float32)
+    with np.errstate(invalid="ignore"):
+        ground = np.isfinite(scan_h) & (scan_h > np.asarray(ground_m, np.float32) - DROP_M)
+    square = np.ones((5, 5), np.uint8)
+    near = cv2.dilate(ground.view(np.uint8), square).astype(np.bool_)
+    # ... near ground only where this scan found none of the hole nearby (it sees no hole there)
+    found_near = cv2.dilate(cells.view(np.uint8), np.ones((11, 11), np.uint8)).astype(np.bool_)
+    keep = mem.obstacle & ~(~cells & (ground | (near & drop_band(emap) & ~found_near)))
+    count = cv2.boxFilter(
+        keep.view(np.uint8), cv2.CV_16U, (5, 5), normalize=False, borderType=cv2.BORDER_CONSTANT
+    )
+    keep &= cells | (count >= GAP_MIN_CELLS)
+    if (keep == mem.obstacle).all():
+        return mem
+    return with_obstacles(mem, keep, np.where(keep, seen, np.float32(-np.inf)).astype(np.float32), nan)
+
+
+def grow_holes(
+    cells: NDArray[np.bool_], resolution_m: float, footprint_m: float, clearance_m: float
+) -> NDArray[np.bool_]:
+    """Hole cells grown for the local planner, which keeps the robot's centre `clearance_m` from
+    an obstacle cell: by the footprint's half-diagonal less that, so a turn beside a hole keeps
+    its corners out. A wall's step cells already lie a cell out from its face and stop the
+    footprint there; a hole's cells lie inside its rim (eval route 2: 0.4 m clearance let the
+    0.9 m footprint's corner into a hole at 65.9 s)."""
+    grow = math.sqrt(0.5) * footprint_m - clearance_m
+    n = round(grow / resolution_m)
+    if n <= 0 or not cells.any():
+        return cells
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * n + 1, 2 * n + 1))
+    return cv2.dilate(cells.view(np.uint8), disk).astype(np.bool_)
+
+
+def _warp_seen(
+    old: ObstacleMap, pose: Pose2D, x0: float, y0: float, res: float, shape: tuple[int, ...]
+) -> NDArray[np.float32]:
+    """(n_x, n_y) `old.seen_s` resampled into the grid at (x0, y0, res) of base frame `pose`: each
+    new cell takes the old cell under its centre (nearest), -inf off the old grid. Unlike moving
+    each old cell to one new cell (`remember_obstacles`), a turn leaves no empty cells between
+    them, so a region carried for many scans stays whole."""
+    assert old.seen_s is not None
+    rel = old.pose.relative_to(pose)  # the old base frame in the new one: p_new = R p_old + t
+    c, s = math.cos(rel.yaw_rad), math.sin(rel.yaw_rad)
+    rt = np.array([[c, s], [-s, c]])  # R^T
+    r_old = old.resolution_m
+    # old index (io, jo) of new cell (i, j): p_old = R^T (p_new - t), p_new = origin + res (idx + 0.5)
+    a = rt * (res / r_old)
+    b = (
+        rt @ np.array([x0 + 0.5 * res - rel.x_m, y0 + 0.5 * res - rel.y_m]) - [old.x_min_m, old.y_min_m]
+    ) / r_old - 0.5
+    # cv2 works in (col, row) = (j, i): swap both sides
+    m = np.array([[a[1, 1], a[1, 0], b[1]], [a[0, 1], a[0, 0], b[0]]], np.float64)
+    return cv2.warpAffine(
+        old.seen_s,
+        m,
+        (int(shape[1]), int(shape[0])),
+        flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=float("-inf"),
+    ).astype(np.float32)
 
 
 @njit

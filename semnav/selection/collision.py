@@ -53,7 +53,8 @@ How this module applies the equation
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import warnings
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import TYPE_CHECKING
 
@@ -83,6 +84,17 @@ class FootprintMap:
     blind_m: float = 0.0  # as the source `ElevationMap`: the LiDAR's blind ring [m]
     sensor_xy_m: tuple[float, float] = (0.0, 0.0)
     source: ElevationMap | None = field(default=None, repr=False, compare=False)  # for `hole`
+    # (n_x, n_y) hole cells earlier scans found, moved into this map (`with_remembered`); None: none
+    remembered: NDArray[np.bool_] | None = field(default=None, repr=False, compare=False)
+
+    def with_remembered(self, cells: NDArray[np.bool_]) -> FootprintMap:
+        """This map with the hole cells earlier scans found (`cells`, in this map's grid) counted as
+        drop cells: a hole inside the blind ring, where no scan sees it, stays a hole. The drops
+        this scan found are not searched again."""
+        out = replace(self, remembered=cells)
+        if "_drops" in self.__dict__:
+            out.__dict__["_drops"] = self.__dict__["_drops"]  # cached_property's slot
+        return out
 
     @cached_property
     def _drops(self) -> tuple[NDArray[np.bool_], NDArray[np.bool_]] | None:
@@ -98,8 +110,17 @@ class FootprintMap:
             kernel = np.ones((self.kernel_cells, self.kernel_cells), np.uint8)
             low = cv2.erode(np.where(np.isnan(emap.low_m), highest, emap.low_m).astype(np.float32), kernel)
             with np.errstate(invalid="ignore"):
-                seen = (low < -DROP_M) & (self.z_max_m - low > DROP_M)
+                seen = (low < self.ground_m - DROP_M) & (self.z_max_m - low > DROP_M)
         return gap_cells(emap), seen
+
+    @cached_property
+    def ground_m(self) -> NDArray[np.float32]:
+        """(n_x, n_y) the ground level around each cell (`local_ground`), where a drop's floor is
+        measured from; the base frame's z = 0 where the map has no lowest returns."""
+        emap = self.source
+        if emap is None or emap.low_m is None:
+            return np.zeros(self.z_max_m.shape, np.float32)
+        return local_ground(emap.low_m, emap.resolution_m)
 
     @cached_property
     def hole(self) -> NDArray[np.bool_] | None:
@@ -109,6 +130,8 @@ class FootprintMap:
         if drops is None:
             return None
         gap, seen = drops
+        if self.remembered is not None:
+            gap = gap | self.remembered
         kernel = np.ones((self.kernel_cells, self.kernel_cells), np.uint8)
         return cv2.dilate(gap.view(np.uint8), kernel).astype(np.bool_) | seen
 
@@ -125,7 +148,43 @@ class FootprintMap:
         kernel = np.ones((self.kernel_cells, self.kernel_cells), np.uint8)
         covered = cv2.dilate(seen.view(np.uint8), kernel).astype(np.bool_)
         with np.errstate(invalid="ignore"):
-            return gap | (covered & ~(self.source.height_m > -DROP_M))  # NaN (no return) counts
+            floor = ~(self.source.height_m > self.ground_m - DROP_M)  # NaN (no return) counts
+            cells = gap | (covered & floor)
+        return cells if self.remembered is None else cells | self.remembered
+
+
+#: The ground level around a cell is read over this square [m] (`local_ground`): wider than the
+#: worlds' widest ditch (1.2 m) so that its rims outvote its floor.
+GROUND_WINDOW_M = 3.0
+
+
+def local_ground(low_m: NDArray[np.float32], resolution_m: float) -> NDArray[np.float32]:
+    """(n_x, n_y) the ground level around each cell (ours): the median of the lowest returns over
+    the `GROUND_WINDOW_M` square about it, from ~1 m blocks (each its cells' median), so a ditch's
+    floor lies below its rims and a bush's base does not, on a slope as on level ground. NaN where
+    the window holds no return.
+
+    Against the base frame's z = 0, a downhill 1 m below the robot made every bush a drop seen into.
+    """
+    n_x, n_y = low_m.shape
+    b = max(1, round(1.0 / resolution_m))  # block side [cells]
+    nbx, nby = -(-n_x // b), -(-n_y // b)
+    padded = np.full((nbx * b, nby * b), np.nan, np.float32)
+    padded[:n_x, :n_y] = low_m
+    k = max(1, round(GROUND_WINDOW_M / (b * resolution_m))) // 2  # blocks each side
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN blocks and windows
+        blocks = np.nanmedian(
+            padded.reshape(nbx, b, nby, b).transpose(0, 2, 1, 3).reshape(nbx, nby, -1), axis=2
+        )
+        edge = np.pad(blocks, k, constant_values=np.nan)
+        shifted = [
+            edge[k + di : k + di + nbx, k + dj : k + dj + nby]
+            for di in range(-k, k + 1)
+            for dj in range(-k, k + 1)
+        ]
+        coarse = np.nanmedian(np.stack(shifted), axis=0)
+    return np.repeat(np.repeat(coarse, b, 0), b, 1)[:n_x, :n_y].astype(np.float32)
 
 
 def footprint_max_map(emap: ElevationMap, footprint_m: float) -> FootprintMap:
@@ -260,6 +319,28 @@ GAP_MIN_CELLS = 6
 GAP_TOL_M = 0.15
 
 
+def _band(emap: ElevationMap) -> tuple[float, float]:
+    """(r_lo, r_hi) the ranges from the sensor where `gap_cells` can tell a drop [m]: past the
+    blind ring, while level ground's rings lie under 0.8 d_foot (at 0.9 m) apart."""
+    return float(emap.blind_m) + emap.resolution_m, float(
+        np.sqrt(0.8 * 0.9 * emap.sensor_z_m / emap.ring_step_rad)
+    )
+
+
+def drop_band(emap: ElevationMap) -> NDArray[np.bool_]:
+    """(n_x, n_y) the cells this scan can tell a drop in (`gap_cells`' band of ranges); all False
+    without the LiDAR's geometry. A remembered hole outside it (inside the blind ring) stays."""
+    if emap.sensor_z_m <= 0 or emap.ring_step_rad <= 0:
+        return np.zeros(emap.shape, np.bool_)
+    r_lo, r_hi = _band(emap)
+    (x0, y0), res = emap.origin_m, emap.resolution_m
+    sx, sy = emap.sensor_xy_m
+    x = x0 + (np.arange(emap.shape[0]) + 0.5) * res - sx
+    y = y0 + (np.arange(emap.shape[1]) + 0.5) * res - sy
+    r = np.hypot(x[:, None], y[None, :])
+    return (r > r_lo) & (r <= r_hi)
+
+
 def gap_cells(emap: ElevationMap) -> NDArray[np.bool_]:
     """(n_x, n_y) unknown cells that lie in a drop (ours): cells the LiDAR would have put a ring
     on, had the ground been there.
@@ -278,8 +359,7 @@ def gap_cells(emap: ElevationMap) -> NDArray[np.bool_]:
     out = np.zeros(emap.shape, np.bool_)
     if H <= 0 or emap.ring_step_rad <= 0:
         return out
-    r_lo = float(emap.blind_m) + emap.resolution_m
-    r_hi = float(np.sqrt(0.8 * 0.9 * H / emap.ring_step_rad))
+    r_lo, r_hi = _band(emap)
     sx, sy = emap.sensor_xy_m
     _gap_kernel(
         np.ascontiguousarray(emap.height_m, dtype=np.float32),
@@ -349,8 +429,8 @@ _MODES = {
 }
 
 
-#: A footprint whose lowest return lies this far below both the ground plane and its highest
-#: return holds a drop: a hole or ditch seen into (unknown.mode holes) [m]. 0.42 m is the step
+#: A footprint whose lowest return lies this far below both the ground around it (`local_ground`)
+#: and its highest return holds a drop: a hole or ditch seen into (unknown.mode holes) [m]. 0.42 m is the step
 #: Eq. (filtro-col) blocks upwards at 25 deg over the 0.9 m baseline.
 DROP_M = 0.42
 

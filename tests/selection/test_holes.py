@@ -87,3 +87,97 @@ def test_the_shadow_behind_a_hedge_on_a_slope_is_no_hole() -> None:
     emap, fmap = maps(graded(scene(Block(4.0, 1.0)), 0.08))
     assert np.isnan(emap.height_m[box(emap, (4.3, 6.0), (-1.5, 1.5))]).mean() > 0.5
     assert fmap.hole is not None and not fmap.hole.any()
+
+
+@pytest.mark.parametrize("grade", [-0.15, -0.08])
+def test_a_bush_below_the_robot_is_no_hole(grade: float) -> None:
+    # Eval route 2 (holes mode): on a downhill 1 m below the robot, every bush's footprint was "a
+    # drop seen into" (its lowest return 0.42 m below the base frame's z = 0 and its top above
+    # that): 600-1800 false hole cells a scan, 170 safety stops. The drop is now measured from the
+    # ground around the footprint (`local_ground`).
+    world = graded(scene(Block(6.0, 1.0, half_width_m=0.5, depth_m=1.0)), grade)
+    add_block_rel(world, (ROBOT_XY[0] + 8.0, ROBOT_XY[0] + 8.8), (ROBOT_XY[1] + 2.0, ROBOT_XY[1] + 2.8), 0.9)
+    emap, fmap = maps(world)
+    assert fmap.hole is not None and fmap.hole_cells is not None
+    assert emap.low_m is not None and np.nanmin(emap.low_m[box(emap, (5.0, 9.0), (-1.0, 3.0))]) < -0.6
+    assert not fmap.hole.any() and not fmap.hole_cells.any()
+
+
+def add_block_rel(world: World, x_m: tuple[float, float], y_m: tuple[float, float], height_m: float) -> None:
+    """A block `height_m` above the ground under it (world coordinates, arrays [y, x])."""
+    r = world.resolution_m
+    i0, i1 = (round(v / r) for v in y_m)
+    j0, j1 = (round(v / r) for v in x_m)
+    world.surface_m[i0:i1, j0:j1] = world.ground_m[i0:i1, j0:j1] + height_m
+    world.cls[i0:i1, j0:j1] = SimClass.BUSH
+
+
+def test_a_hole_stays_a_hole_inside_the_blind_ring() -> None:
+    # Eval route 2 (holes mode): a 1.4 x 1.7 m hole found 3-8 m ahead passed into the blind ring
+    # (2.85 m), no scan saw it there, the 3 s obstacle memory forgot it, and the robot turned into
+    # it at 152 s. Found holes are remembered (collision.unknown.hole_memory_s), moved with odometry.
+    from semnav.control.obstacles import remember_holes
+    from semnav.geometry import Pose2D
+
+    first, fmap1 = maps(hole_scene(4.5, 0.7, 1.6, 0.8))  # the hole 4.5-6.1 m ahead
+    assert fmap1.hole_cells is not None and fmap1.hole_cells[box(first, (4.5, 6.1), (-0.8, 0.8))].any()
+    mem1 = remember_holes(
+        fmap1.hole_cells, first, first.height_m, fmap1.ground_m, Pose2D(0.0, 0.0, 0.0), None, 0.0, 20.0
+    )
+    # 3 m on, the hole lies 1.5-3.1 m ahead: its near part inside the blind ring.
+    second, fmap2 = maps(hole_scene(1.5, 0.7, 1.6, 0.8))
+    inside = box(second, (1.6, 2.6), (-0.6, 0.6))
+    assert fmap2.hole is not None and not fmap2.hole[inside].any()  # this scan alone: no hole there
+    for memory_s, kept in ((20.0, True), (2.0, False)):
+        mem2 = remember_holes(
+            fmap2.hole_cells,
+            second,
+            second.height_m,
+            fmap2.ground_m,
+            Pose2D(3.0, 0.0, 0.0),
+            mem1,
+            3.0,
+            memory_s,
+        )
+        held = fmap2.with_remembered(mem2.obstacle)
+        assert held.hole is not None and held.hole[inside].all() == kept
+        assert held.hole_cells is not None and held.hole_cells[inside].any() == kept
+    # Where a later scan returns from a remembered hole cell (a false hole, or a filled one), it is free.
+    flat, fflat = maps(flat_world(60.0))
+    mem3 = remember_holes(
+        np.zeros(flat.shape, np.bool_),
+        flat,
+        flat.height_m,
+        fflat.ground_m,
+        Pose2D(0.0, 0.0, 0.0),
+        mem1,
+        1.0,
+        20.0,
+    )
+    was = mem1.obstacle[box(first, (4.5, 6.1), (-0.8, 0.8))]
+    now = mem3.obstacle[box(flat, (4.5, 6.1), (-0.8, 0.8))]
+    assert was.sum() > 50 and now.sum() < 0.5 * was.sum()  # between the rings no return comes
+    assert not (mem3.obstacle & np.isfinite(flat.height_m)).any()
+
+
+def test_remembered_holes_move_with_odometry_and_stay_whole() -> None:
+    # A 1.2 m square hole remembered at odom (5, 1); the robot then turns 35 deg and moves: the
+    # hole lands where odometry puts it, every cell of it held (no gaps left by the turn).
+    from semnav.control.obstacles import remember_holes
+    from semnav.geometry import Pose2D
+
+    emap, fmap = maps(flat_world(60.0))
+    (x0, y0), r = emap.origin_m, emap.resolution_m
+    xs = x0 + (np.arange(emap.shape[0]) + 0.5) * r
+    ys = y0 + (np.arange(emap.shape[1]) + 0.5) * r
+    bx, by = np.meshgrid(xs, ys, indexing="ij")
+    square = (np.abs(bx - 5.0) < 0.6) & (np.abs(by - 1.0) < 0.6)
+    blind = np.full(emap.shape, np.nan, np.float32)  # a later scan that sees none of it
+    first = remember_holes(square, emap, blind, fmap.ground_m, Pose2D(0.0, 0.0, 0.0), None, 0.0, 20.0)
+    pose = Pose2D(1.5, 0.5, np.radians(35.0))
+    none = np.zeros(emap.shape, np.bool_)
+    held = remember_holes(none, emap, blind, fmap.ground_m, pose, first, 1.0, 20.0).obstacle
+    odom = pose.to_odom(np.stack([bx.ravel(), by.ravel()], -1)).reshape(*emap.shape, 2)
+    expect = (np.abs(odom[..., 0] - 5.0) < 0.55) & (np.abs(odom[..., 1] - 1.0) < 0.55)
+    outside = (np.abs(odom[..., 0] - 5.0) > 0.7) | (np.abs(odom[..., 1] - 1.0) > 0.7)
+    assert expect.sum() > 100 and held[expect].all() and not held[outside].any()
