@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import math
 import sys
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -133,6 +133,20 @@ def worker_config(cfg: RootConfig) -> RootConfig:
     return with_overrides(cfg, ["generator.threads=1", "segmentation.clipseg.threads=1"])
 
 
+def job_sources(cfg: RootConfig, systems: Sequence[System], jobs: Sequence[Job]) -> list[int]:
+    """For each job, the index of the job whose episode it is: itself, or the same route, repeat and
+    seed of an earlier system with the same configuration and source (which is then not run again)."""
+    first: dict[tuple[str, str | None], str] = {}
+    alias = {s.name: first.setdefault(system_identity(s, cfg), s.name) for s in systems}
+    where: dict[tuple[str, int, int, int], int] = {}
+    for i, j in enumerate(jobs):
+        where.setdefault((j.system, j.route_index, j.repeat, j.seed), i)
+    return [
+        where.get((alias.get(j.system, j.system), j.route_index, j.repeat, j.seed), i)
+        for i, j in enumerate(jobs)
+    ]
+
+
 def run_jobs(
     cfg: RootConfig,
     systems: Sequence[System],
@@ -145,43 +159,45 @@ def run_jobs(
     on_record: Callable[[EpisodeRecord], None] | None = None,
     stall_s: float | None = STALL_S,
     backend: Backend | None = None,
+    finished: Mapping[Job, EpisodeRecord] | None = None,
 ) -> list[EpisodeRecord]:
     """Run every job; records come back in job order. `backend` says where (semnav.backends; default:
-    `workers` local processes)."""
+    `workers` local processes). `on_record` sees every record as it comes in, copies included.
+    `finished` holds records of jobs run before (`semnav eval --resume`): those jobs are not run
+    again, their records and their copies are returned as given and not passed to `on_record`."""
     from tqdm import tqdm
 
     wcfg = worker_config(cfg)
     args = (wcfg.model_dump_json(), {s.name: s for s in systems}, routes, timeout_s, log_level, stall_s)
-    # A system identical to an earlier one (same config and source) is not run again.
-    first: dict[tuple[str, str | None], str] = {}
-    alias = {s.name: first.setdefault(system_identity(s, wcfg), s.name) for s in systems}
-    where: dict[tuple[str, int, int, int], int] = {}
-    for i, j in enumerate(jobs):
-        where.setdefault((j.system, j.route_index, j.repeat, j.seed), i)
+    finished = finished or {}
     copies: dict[int, list[int]] = {}
     run: list[tuple[int, Job]] = []
-    for i, j in enumerate(jobs):
-        src = where.get((alias.get(j.system, j.system), j.route_index, j.repeat, j.seed), i)
-        if src == i:
-            run.append((i, j))
-        else:
+    resumed: list[int] = []
+    for i, src in enumerate(job_sources(wcfg, systems, jobs)):
+        if src != i:
             copies.setdefault(src, []).append(i)
+        elif jobs[i] in finished:
+            resumed.append(i)
+        else:
+            run.append((i, jobs[i]))
     bar = tqdm(total=len(jobs), desc="episodes", unit="ep", disable=not progress, file=sys.stderr)
     out: dict[int, EpisodeRecord] = {}
 
-    def done(i: int, rec: EpisodeRecord) -> None:
+    def done(i: int, rec: EpisodeRecord, new: bool = True) -> None:
         for k in (i, *copies.get(i, ())):
             r = rec if k == i else _copy_of(rec, jobs[k].system)
             out[k] = r
             ok = r.metrics.get("success")
             bar.set_postfix_str(f"{r.system} {r.route}#{r.repeat}: {r.reason}{' ok' if ok else ''}")
             bar.update(1)
-            if on_record is not None:
+            if new and on_record is not None:
                 on_record(r)
 
+    for i in resumed:
+        done(i, finished[jobs[i]], new=False)
     where = backend or Backend("local", workers)
     try:
-        for i, rec in map_unordered(where, _init_worker, args, _indexed, run):
+        for i, rec in map_unordered(where, _init_worker, args, _indexed, run) if run else ():
             done(i, rec)
     finally:
         bar.close()
