@@ -7,11 +7,20 @@ import argparse
 import json
 import subprocess
 import sys
+from collections.abc import Sequence
+from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from semnav.cli.common import add_backend_args, add_config_args, backend_from_args, config_from_args
 from semnav.eval import STALL_S
+
+if TYPE_CHECKING:
+    from semnav.config.schema import RootConfig
+    from semnav.eval.episodes import EpisodeRecord
+    from semnav.eval.routes import Route
+    from semnav.eval.runner import Job
+    from semnav.eval.systems import System
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -32,7 +41,22 @@ def register(subparsers: Any) -> None:
     p.add_argument("--profile", default="unseen", help="world profile (default unseen)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the summary JSON here")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR", help="report, plots, per-episode JSONL")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="report, plots, per-episode JSONL; also DIR/checkpoint.json (what identifies the run) and "
+        "every episode as it finishes (DIR/episodes/), for --resume. Without --resume, episodes of an "
+        "earlier run in DIR are removed first: the run starts afresh",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="with --out DIR: continue the run saved there, running only the episodes it lacks (refused, "
+        "exit 2, when its configuration, routes, systems, episodes, seed, --timeout or --stall-s differ; "
+        "nothing saved: starts fresh). The report is the uninterrupted run's",
+    )
     add_backend_args(p, "episodes")
     p.add_argument(
         "--route-length",
@@ -90,6 +114,96 @@ def _commit() -> str:
         return "?"
 
 
+def _open_checkpoint(
+    args: argparse.Namespace,
+    cfg: RootConfig,
+    systems: Sequence[System],
+    routes: Sequence[Route],
+    jobs: Sequence[Job],
+    commit: str,
+) -> tuple[dict[Job, EpisodeRecord], str] | None:
+    """Set up --out DIR's checkpoint for this run (semnav.eval.checkpoint). With --resume and a
+    matching DIR/checkpoint.json: the saved records of the jobs and the commit for the report; else
+    DIR/episodes is cleared, checkpoint.json written, and there are no records. None (after a line
+    per reason on stderr) when --resume must refuse."""
+    from semnav.eval.checkpoint import (
+        CHECKPOINT,
+        EPISODES,
+        blocking,
+        clear_episodes,
+        differences,
+        load_finished,
+        read_checkpoint,
+        run_identity,
+        write_checkpoint,
+    )
+    from semnav.eval.runner import job_sources, worker_config
+
+    out: Path = args.out
+    wcfg = worker_config(cfg)
+    ident = run_identity(
+        wcfg.model_dump_json(), routes, [s.name for s in systems], args.episodes, args.seed,
+        args.timeout, args.stall_s, commit,
+    )  # fmt: skip
+    saved = None
+    if args.resume:
+        try:
+            saved = read_checkpoint(out)
+        except ValueError as exc:
+            print(f"eval: --resume: {exc}", file=sys.stderr)
+            return None
+        if saved is None:
+            print(
+                f"eval: --resume: nothing to resume in {out} (no {CHECKPOINT}); starting fresh",
+                file=sys.stderr,
+            )
+    if saved is None:
+        removed = clear_episodes(out)
+        if removed:
+            print(
+                f"eval: removed {removed} saved episodes of an earlier run from {out / EPISODES} "
+                "(--resume would have continued it)",
+                file=sys.stderr,
+            )
+        write_checkpoint(out, ident)
+        return {}, commit
+    diffs = differences(saved, ident)
+    refuse = blocking(diffs)
+    for d in diffs:
+        print(
+            f"eval: --resume: {'' if d in refuse else 'warning: '}{d[0]} differs (saved {d[1]}, now {d[2]})",
+            file=sys.stderr,
+        )
+    if refuse:
+        print(
+            f"eval: --resume: {out} holds another evaluation; leave out --resume to start afresh there "
+            "(its episodes are removed) or choose another --out",
+            file=sys.stderr,
+        )
+        return None
+    src = job_sources(wcfg, systems, jobs)  # copies of an identical system's episodes are not saved
+    finished, notes = load_finished(out, [j for i, j in enumerate(jobs) if src[i] == i], routes)
+    for note in notes:
+        print(f"eval: --resume: {note}", file=sys.stderr)
+    n = sum(jobs[k] in finished for k in src)
+    print(f"eval: resumed {n} of {len(jobs)} episodes from {out}", file=sys.stderr)
+    if saved.get("commit") != commit and finished:
+        commit = f"{commit} (resumed episodes: {saved.get('commit')})"
+    return finished, commit
+
+
+def _save(out: Path, rec: EpisodeRecord) -> None:
+    """Save a finished episode for --resume; a copy (`same_as`) is made again from its original."""
+    from semnav.eval.checkpoint import save_record
+
+    if rec.same_as is not None:
+        return
+    try:
+        save_record(out, rec)
+    except OSError as exc:  # the run goes on; only a --resume of it would run this episode again
+        print(f"eval: could not save {rec.system} {rec.route}#{rec.repeat}: {exc}", file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
     from semnav.eval.systems import SYSTEMS, missing_checkpoint, parse_systems
 
@@ -99,6 +213,14 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.episodes < 1 or args.routes < 1:
         print("eval: --episodes and --routes must be >= 1", file=sys.stderr)
+        return 2
+    if args.resume and (args.out is None or args.experiment == "prompts"):
+        print(
+            "eval: --resume continues the table run saved in --out DIR: give --out"
+            if args.out is None
+            else "eval: --resume is for the table experiment, not 'eval prompts'",
+            file=sys.stderr,
+        )
         return 2
     backend = backend_from_args(args, "eval")
     if backend is None:
@@ -143,6 +265,12 @@ def run(args: argparse.Namespace) -> int:
         ),
         file=sys.stderr,
     )
+    finished: dict[Job, EpisodeRecord] = {}
+    if args.out is not None:
+        opened = _open_checkpoint(args, cfg, systems, routes, jobs, commit)
+        if opened is None:
+            return 2
+        finished, commit = opened
     records = run_jobs(
         cfg,
         systems,
@@ -152,6 +280,8 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         stall_s=args.stall_s,
         backend=backend,
+        on_record=None if args.out is None else partial(_save, args.out),
+        finished=finished,
     )
     agg = aggregate(records, [s.name for s in systems])
     summary = summary_json(agg, args.profile, args.seed)

@@ -41,17 +41,18 @@ def test_parse_systems() -> None:
         parse_systems("fixf,nope")
 
 
-def test_two_episode_eval(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_two_episode_eval(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     js = tmp_path / "eval.json"
-    rc = main(
-        [
-            "--set", "generator.kind=arcs",
-            "--set", "segmentation.backend=oracle",
-            "eval", "--systems", "sem-navae,straight-dwa", "--episodes", "1", "--routes", "1",
-            "--world-size", "50", "--route-length", "8", "14", "--timeout", "10",
-            "--seed", "3", "--json", str(js), "--out", str(tmp_path / "out"), "--no-progress",
-        ]
-    )  # fmt: skip
+    argv = [
+        "--set", "generator.kind=arcs",
+        "--set", "segmentation.backend=oracle",
+        "eval", "--systems", "sem-navae,straight-dwa", "--episodes", "1", "--routes", "1",
+        "--world-size", "50", "--route-length", "8", "14", "--timeout", "10",
+        "--seed", "3", "--json", str(js), "--out", str(tmp_path / "out"), "--no-progress",
+    ]  # fmt: skip
+    rc = main(argv)
     assert rc == 0
     doc = json.loads(js.read_text())
     assert set(doc) == {"systems", "profile", "seed"} and doc["profile"] == "unseen" and doc["seed"] == 3
@@ -74,6 +75,23 @@ def test_two_episode_eval(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert (out / "route0_topdown.png").stat().st_size > 1000
     assert (out / "fpv_sem-navae_route0.png").exists()
     assert "| sem-navae |" in (out / "report.md").read_text()
+    # Every episode was saved as it finished; a resume of the finished run runs none and writes the
+    # same files (the real records' arrays and metrics through the episode files; tests/eval/test_resume.py)
+    saved = sorted(f.name for f in (out / "episodes").iterdir())
+    assert saved == ["sem-navae_route0_rep0_seed30000.npz", "straight-dwa_route0_rep0_seed30000.npz"]
+    assert json.loads((out / "checkpoint.json").read_text())["systems"] == ["sem-navae", "straight-dwa"]
+    before = {f.name: f.read_bytes() for f in out.iterdir() if f.is_file() and f.name != "checkpoint.json"}
+    import semnav.eval.runner as R
+
+    def no_episode(job: R.Job) -> R.EpisodeRecord:
+        raise AssertionError(f"{job} was run again")
+
+    monkeypatch.setattr(R, "_run", no_episode)
+    assert main([*argv, "--resume"]) == 0
+    assert "eval: resumed 2 of 2 episodes" in capsys.readouterr().err
+    assert {
+        f.name: f.read_bytes() for f in out.iterdir() if f.is_file() and f.name != "checkpoint.json"
+    } == before
 
 
 def test_eval_rejects_bad_input(capsys: pytest.CaptureFixture[str]) -> None:
