@@ -388,7 +388,7 @@ class UnknownPolicy(Section):
     # spacings whose far side comes back up and that no line of sight hides
     # (semnav.selection.collision.gap_cells: a hole or ditch), and the same hole cells are
     # obstacles of the local planner's map (semnav.control.obstacles)
-    mode: Literal["free", "blocked", "blocked_beyond", "blocked_near", "holes"] = "free"
+    mode: Literal["free", "blocked", "blocked_beyond", "blocked_near", "holes"] = "holes"
     range_m: float = Field(12.0, gt=0)  # for blocked_beyond: unknown cells farther than this block
     # for blocked_near: unknown footprints at near_m[0] < r <= near_m[1] from the robot block. There
     # the LiDAR sees flat ground in every footprint, so no return means a drop (hole, ditch) or a

@@ -53,7 +53,6 @@ How this module applies the equation
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import TYPE_CHECKING
@@ -156,34 +155,42 @@ class FootprintMap:
 #: The ground level around a cell is read over this square [m] (`local_ground`): wider than the
 #: worlds' widest ditch (1.2 m) so that its rims outvote its floor.
 GROUND_WINDOW_M = 3.0
+#: ... and is this percentile of the lowest returns there: the ground wherever a quarter of the
+#: window's returns come from it (an obstacle's tops can fill the rest), while a ditch's floor, which
+#: the beams reach only at its far wall, stays under it.
+GROUND_PERCENTILE = 25.0
 
 
 def local_ground(low_m: NDArray[np.float32], resolution_m: float) -> NDArray[np.float32]:
-    """(n_x, n_y) the ground level around each cell (ours): the median of the lowest returns over
-    the `GROUND_WINDOW_M` square about it, from ~1 m blocks (each its cells' median), so a ditch's
+    """(n_x, n_y) the ground level around each cell (ours): the `GROUND_PERCENTILE` of the lowest
+    returns in the `GROUND_WINDOW_M` square of ~1 m blocks about the cell's block, so a ditch's
     floor lies below its rims and a bush's base does not, on a slope as on level ground. NaN where
     the window holds no return.
 
-    Against the base frame's z = 0, a downhill 1 m below the robot made every bush a drop seen into.
+    Against the base frame's z = 0, a downhill 1 m below the robot made every bush a drop seen into;
+    with the median, a hedge or a building whose tops filled half the window lifted the ground to
+    them, and the ground in front of them was a drop (eval route 5: 200-1600 false hole cells).
     """
     n_x, n_y = low_m.shape
     b = max(1, round(1.0 / resolution_m))  # block side [cells]
     nbx, nby = -(-n_x // b), -(-n_y // b)
-    padded = np.full((nbx * b, nby * b), np.nan, np.float32)
-    padded[:n_x, :n_y] = low_m
+    padded = np.full((nbx * b, nby * b), np.inf, np.float32)  # inf: no return (sorts last)
+    padded[:n_x, :n_y] = np.where(np.isnan(low_m), np.inf, low_m)
+    blocks = padded.reshape(nbx, b, nby, b).transpose(0, 2, 1, 3).reshape(nbx, nby, b * b)
     k = max(1, round(GROUND_WINDOW_M / (b * resolution_m))) // 2  # blocks each side
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN blocks and windows
-        blocks = np.nanmedian(
-            padded.reshape(nbx, b, nby, b).transpose(0, 2, 1, 3).reshape(nbx, nby, -1), axis=2
-        )
-        edge = np.pad(blocks, k, constant_values=np.nan)
-        shifted = [
+    edge = np.pad(blocks, ((k, k), (k, k), (0, 0)), constant_values=np.inf)
+    window = np.concatenate(
+        [
             edge[k + di : k + di + nbx, k + dj : k + dj + nby]
             for di in range(-k, k + 1)
             for dj in range(-k, k + 1)
-        ]
-        coarse = np.nanmedian(np.stack(shifted), axis=0)
+        ],
+        axis=2,
+    )  # (nbx, nby, (2k+1)^2 b^2) every lowest return in the window
+    n = np.isfinite(window).sum(axis=2)  # (nbx, nby) returns in each window
+    rank = np.maximum((GROUND_PERCENTILE / 100.0 * (n - 1)).astype(np.int64), 0)
+    coarse = np.take_along_axis(np.sort(window, axis=2), rank[..., None], axis=2)[..., 0]
+    coarse[n == 0] = np.nan
     return np.repeat(np.repeat(coarse, b, 0), b, 1)[:n_x, :n_y].astype(np.float32)
 
 

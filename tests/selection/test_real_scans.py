@@ -214,8 +214,10 @@ def test_holes_from_the_lidar_alone(layout: str, ahead_m: float) -> None:
     # Closed as holes, or (HDL-64, 5 m) as the climb up the ditch's far wall, which it sees.
     assert np.isin(res.reason[~res.feasible], [REASON_HOLE, REASON_SLOPE]).all()
     assert (res.reason[over] == REASON_HOLE).mean() >= 0.5
-    # The default policy (free) lets most of them through (all but the HDL-64's far-wall climbs).
-    free = filter_scan(layout_config(layout), scan_points(cfg, hole_scene(ahead_m)), trajs)
+    # unknown.mode free (the default until holes) lets most of them through (all but the
+    # HDL-64's far-wall climbs).
+    free_cfg = layout_config(layout, ["collision.unknown.mode=free"])
+    free = filter_scan(free_cfg, scan_points(cfg, hole_scene(ahead_m)), trajs)
     assert free.feasible[over].mean() >= 0.25
 
 
