@@ -123,13 +123,13 @@ collision:
   face_min_m: 0.1             # a cell whose returns span more than this holds a vertical face [m]
   blind_ring_level: true      # unknown cells in the LiDAR's blind ring are level ground (its lowest beam's reach)
   unknown:
-    # free | blocked | blocked_beyond | blocked_near | holes (LiDAR-only drops; also the local
-    # planner's obstacle cells). Not the default yet: sem-navae on the 5 default routes x 1 gave
-    # SR 1.00 with free, 0.80 with holes (drop cells, 5a0ff04: no hole collision, route 3 into
-    # the world edge, 230 safety stops on route 2; docs/ARCHITECTURE.md "Holes")
-    mode: free
+    # free | blocked | blocked_beyond | blocked_near | holes (LiDAR-only drops, for the
+    # collision filter and as the local planner's obstacle cells; docs/ARCHITECTURE.md "Holes",
+    # the closed-loop figures in docs/EVAL.md). free lets the robot into every hole.
+    mode: holes
     range_m: 12.0
     near_m: [3.0, 7.0]
+    hole_memory_s: 20.0       # found holes stay this long through the blind ring, moved with odometry [s]
 
 selection:
   gamma: 0.8

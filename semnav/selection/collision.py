@@ -236,6 +236,21 @@ def _ray_cell(x0, y0, res, sx, sy, ux, uy, rr, n_x, n_y):  # pragma: no cover - 
 
 
 @njit
+def _on_arc(h, ci, cj):  # pragma: no cover - compiled
+    """Whether known cell (ci, cj) lies on a ring's arc: at least two of its 8 neighbours known.
+    A full scan's ring is a continuous arc of returns; a thinned or voxel-filtered cloud leaves
+    lone returns, between which every ray would see a long gap."""
+    n_x, n_y = h.shape
+    k = 0
+    for di in range(-1, 2):
+        for dj in range(-1, 2):
+            a, b = ci + di, cj + dj
+            if (di != 0 or dj != 0) and 0 <= a < n_x and 0 <= b < n_y and not np.isnan(h[a, b]):
+                k += 1
+    return k >= 2
+
+
+@njit
 def _gap_kernel(h, x0, y0, res, sx, sy, H, d_el, r_lo, r_hi, reach, tol, out):  # pragma: no cover - compiled
     """Per unknown cell in the band: the gap along its ray, from the last known cell before it (N,
     range r_n, height z_n) to the first one after it (F, r_f); a drop where that gap is longer than
@@ -263,7 +278,7 @@ def _gap_kernel(h, x0, y0, res, sx, sy, H, d_el, r_lo, r_hi, reach, tol, out):  
                     rn, zn = rr, h[ci, cj]
                     break
                 rr -= step
-            if rn < 0 or zn >= H:
+            if rn < 0 or zn >= H or not _on_arc(h, ci, cj):
                 continue
             grade = 0.0  # the ground's rise per metre toward N, from a known cell ~1 m before it
             rr = rn - 0.8
@@ -280,7 +295,7 @@ def _gap_kernel(h, x0, y0, res, sx, sy, H, d_el, r_lo, r_hi, reach, tol, out):  
                 if ci < 0:
                     break
                 if not np.isnan(h[ci, cj]):
-                    rf = rr
+                    rf = rr if _on_arc(h, ci, cj) else -1.0  # a lone return tells nothing
                     break
                 rr += step
             if rf < 0:

@@ -193,10 +193,10 @@ def test_committed_recording_reads_with_rosbags_and_mcap_ros2() -> None:
         for conn, _t, raw in reader.messages():
             reader.deserialize(raw, conn.msgtype)
             n += 1
-    assert n == recording_info(RECORDING).messages == 1221
+    assert n == recording_info(RECORDING).messages == 1230
     with open(RECORDING, "rb") as f:
         decoded = list(make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
-    assert len(decoded) == 1221
+    assert len(decoded) == 1230
     topics = {ch.topic for _, ch, _, _ in decoded}
     assert {
         "/ouster/points",

@@ -190,3 +190,14 @@ def test_the_ground_before_a_thick_hedge_is_no_hole(grade: float) -> None:
     emap, fmap = maps(graded(scene(Block(4.0, 1.0, half_width_m=6.0, depth_m=2.5)), grade))
     assert fmap.hole is not None and fmap.hole_cells is not None
     assert not fmap.hole_cells.any() and not fmap.hole[box(emap, (0.0, 6.5), (-6.0, 6.0))].any()
+
+
+def test_a_thinned_cloud_makes_no_holes() -> None:
+    # A cloud thinned to 1,024 points (as the replay regression's recording, or a driver's voxel
+    # filter) leaves lone returns with long gaps between them on every ray: before, 0 of 41
+    # candidates were feasible on the flat pavement of tests/replay's scene.
+    pts, _ = lidar_intake(scan_points(CFG, flat_world(60.0)), np.eye(4), IntakeSettings.from_config(CFG))
+    thin = pts[np.random.default_rng(0).choice(len(pts), 1024, replace=False)]
+    emap = build_elevation_map(thin, CFG.elevation, CFG.robot.height_m, CFG.lidar)
+    fmap = footprint_max_map(emap, CFG.robot.footprint_m)
+    assert fmap.hole is not None and not fmap.hole.any()
