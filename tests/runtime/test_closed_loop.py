@@ -48,9 +48,19 @@ def test_goes_round_a_hole_it_drives_into_without_the_keep_out_term() -> None:
     assert (
         r.status["tasks"]["segmentation"]["keep_out_frames"] >= 5
     )  # the hole was remembered, frame after frame
-    paper = run_episode(fast_config("selection.keep_out_classes=[]"), world, start, goal, timeout_s=120.0)
+    # Without the keep-out term (the paper's scorer) the LiDAR's holes (collision.unknown.mode
+    # holes, the default) alone keep it out; with neither, it drives in.
+    lidar = run_episode(fast_config("selection.keep_out_classes=[]"), world, start, goal, timeout_s=120.0)
+    assert lidar.reached and lidar.collisions == 0, lidar.summary()
+    assert lidar.status["tasks"]["segmentation"]["keep_out_frames"] == 0
+    paper = run_episode(
+        fast_config("selection.keep_out_classes=[]", "collision.unknown.mode=free"),
+        world,
+        start,
+        goal,
+        timeout_s=120.0,
+    )
     assert paper.reason == "collision" and paper.collision_with == "hole", paper.summary()
-    assert paper.status["tasks"]["segmentation"]["keep_out_frames"] == 0
 
 
 def _grass_run(grass_cost: float):

@@ -392,10 +392,10 @@ def test_mcap_at_takes_the_nearest_frame(frame: dict[str, Path], tmp_path: Path,
     assert r.close()
     (rec,) = r.files
 
-    def run(at: str) -> dict:
+    def run(at: str, *extra: str) -> dict:
         js = tmp_path / f"at{at}.json"
         assert main(["frame", "--mcap", str(rec), "--at", at, "--goal", "12,3", "--out-dir", str(tmp_path / at),
-                     "--json", str(js)]) == 0  # fmt: skip
+                     "--json", str(js), *extra]) == 0  # fmt: skip
         return json.loads(js.read_text())
 
     mid = run("0.12")
@@ -410,7 +410,10 @@ def test_mcap_at_takes_the_nearest_frame(frame: dict[str, Path], tmp_path: Path,
         and mid["inputs"]["topics"]["image"] == "/camera/image_raw"
     )
     _same_run(mid, _run(frame, tmp_path / "files", "--calib", str(frame["calib_yaml"])))
-    early = run("0.04")
+    # Cloud 0 is the scene with its block cut out: the block's shadow is a void in the ground
+    # returns with nothing in front, what the LiDAR-only holes (the default) read as a drop; with
+    # unknown.mode free every arc is free there.
+    early = run("0.04", "--set", "collision.unknown.mode=free")
     assert early["inputs"]["cloud_at_s"] == 0.0 and all(c["feasible"] for c in early["candidates"])
     # A recording without a cloud topic names what it has.
     rc2 = main(
