@@ -234,30 +234,22 @@ class ObservationTask(Task):
             fmap = footprint_max_map(emap, self.cfg.robot.footprint_m)
             unknown = self.cfg.collision.unknown
             found = fmap.hole_cells if unknown.mode == "holes" else None
-            hole_mem = None
+            hole_mem = dwa_holes = None
             if found is not None:  # holes stay while they pass through the blind ring
                 old_holes = prev.holes if prev is not None else None
                 hole_mem = remember_holes(
                     found, emap, scan_h, fmap.ground_m, pose, old_holes, now, unknown.hole_memory_s
                 )
                 fmap = fmap.with_remembered(hole_mem.obstacle)
-            prev_om = prev.obstacles if prev is not None else None
-            omap = obstacle_map_from_elevation(
-                emap,
-                scan_h,
-                pose,
-                prev_om,
-                now,
-                ecfg.memory_s,
-                self.cfg.collision.face_min_m,
-                None
-                if hole_mem is None
-                else grow_holes(
+                dwa_holes = grow_holes(
                     hole_mem.obstacle,
                     emap.resolution_m,
                     self.cfg.robot.footprint_m,
                     self.cfg.planner.clearance_m,
-                ),
+                )
+            prev_om = prev.obstacles if prev is not None else None
+            omap = obstacle_map_from_elevation(
+                emap, scan_h, pose, prev_om, now, ecfg.memory_s, self.cfg.collision.face_min_m, dwa_holes
             )
             elev = ElevationState(emap, omap, pose, now, seen, fmap, hole_mem)
         return obs, elev

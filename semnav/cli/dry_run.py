@@ -22,7 +22,6 @@ import asyncio
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -31,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from semnav.cli.common import add_config_args, config_from_args
+from semnav.soak.procs import endpoint, free_port
 
 PROGRESS_EVERY_S = 3.0
 POLL_S = 0.5
@@ -64,16 +64,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--verbose", action="store_true", help="the runtime's info logs on stderr")
     add_config_args(p)
     p.set_defaults(func=_run)
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _endpoint(port: int) -> str:
-    return f"tcp/127.0.0.1:{port}"
 
 
 def _config_passthrough(args: argparse.Namespace) -> list[str]:
@@ -207,7 +197,7 @@ def _run(args: argparse.Namespace) -> int:
     )
     if app is None:
         return 2
-    app.listen, app.connect = [_endpoint(rt_port)], [_endpoint(mock_port)]
+    app.listen, app.connect = [endpoint(rt_port)], [endpoint(mock_port)]
 
     logs = Path(args.logs) if args.logs else Path(tempfile.mkdtemp(prefix="semnav-dry-run-"))
     logs.mkdir(parents=True, exist_ok=True)
@@ -221,7 +211,7 @@ def _run(args: argparse.Namespace) -> int:
         "--scene",
         args.scene,
         "--listen",
-        _endpoint(mock_port),
+        endpoint(mock_port),
         "--report",
         str(report),
         "--duration",
@@ -236,8 +226,8 @@ def _run(args: argparse.Namespace) -> int:
     with open(logs / "mock.log", "w") as mock_log:
         mock = subprocess.Popen(cmd, stdout=mock_log, stderr=subprocess.STDOUT, env=env)
     print(
-        f"mock: pid {mock.pid}, {_endpoint(mock_port)}, log {logs / 'mock.log'}; runtime: zenoh-cli at "
-        f"{_endpoint(rt_port)} (e.g. zenoh --connect {_endpoint(rt_port)} get -s semnav/status)",
+        f"mock: pid {mock.pid}, {endpoint(mock_port)}, log {logs / 'mock.log'}; runtime: zenoh-cli at "
+        f"{endpoint(rt_port)} (e.g. zenoh --connect {endpoint(rt_port)} get -s semnav/status)",
         flush=True,
     )
     k = cfg.zenoh.keys

@@ -227,14 +227,15 @@ def remember_holes(
     memory_s: float,
 ) -> ObstacleMap:
     """The hole cells of this scan (`cells`, `FootprintMap.hole_cells`) and those earlier scans
-    found within `memory_s`, moved with odometry into `emap`'s grid (`remember_obstacles`).
+    found within `memory_s`, moved with odometry into `emap`'s grid (`_warp_seen`).
 
     A remembered cell stays until this scan (`scan_height_m`, its own returns) shows ground there:
     a return at ground level (above `ground_m`, the ground around it, less `DROP_M`) in the cell,
-    or, where the scan would have found the hole (`drop_band`) and did not, one within 0.2 m (the
-    rings on level ground leave the cells between them empty). A return from a hole's floor or
-    far wall does not free it; nor does anything inside the blind ring, which no scan sees. What
-    is left in pieces (fewer than `GAP_MIN_CELLS` in 5x5 cells) goes too, as a lone drop cell does.
+    or, where the scan would have found the hole (`drop_band`) and found none of it within 0.5 m,
+    one within 0.2 m (the rings on level ground leave the cells between them empty). A return from
+    a hole's floor or far wall does not free it; nor does anything inside the blind ring, which no
+    scan sees. What is left in pieces (fewer than `GAP_MIN_CELLS` in 5x5 cells) goes too, as a
+    lone drop cell does. Only `obstacle` and `seen_s` of the result are read (no clearance).
     """
     x0, y0 = emap.origin_m
     res = emap.resolution_m
@@ -243,25 +244,20 @@ def remember_holes(
         seen = _warp_seen(old, pose, x0, y0, res, cells.shape)
         seen[seen < np.float32(now - memory_s)] = -np.inf
     seen[cells] = np.float32(now)
-    nan = np.full(cells.shape, np.nan, np.float32)
-    mem = with_obstacles(ObstacleMap(cells, x0, y0, res, pose), seen > -np.inf, seen, nan)
-    if not (mem.obstacle & ~cells).any():
-        return mem
-    scan_h = np.asarray(scan_height_m, np.float32)
-    with np.errstate(invalid="ignore"):
-        ground = np.isfinite(scan_h) & (scan_h > np.asarray(ground_m, np.float32) - DROP_M)
-    square = np.ones((5, 5), np.uint8)
-    near = cv2.dilate(ground.view(np.uint8), square).astype(np.bool_)
-    # ... near ground only where this scan found none of the hole nearby (it sees no hole there)
-    found_near = cv2.dilate(cells.view(np.uint8), np.ones((11, 11), np.uint8)).astype(np.bool_)
-    keep = mem.obstacle & ~(~cells & (ground | (near & drop_band(emap) & ~found_near)))
-    count = cv2.boxFilter(
-        keep.view(np.uint8), cv2.CV_16U, (5, 5), normalize=False, borderType=cv2.BORDER_CONSTANT
-    )
-    keep &= cells | (count >= GAP_MIN_CELLS)
-    if (keep == mem.obstacle).all():
-        return mem
-    return with_obstacles(mem, keep, np.where(keep, seen, np.float32(-np.inf)).astype(np.float32), nan)
+    held = seen > -np.inf
+    if (held & ~cells).any():
+        scan_h = np.asarray(scan_height_m, np.float32)
+        with np.errstate(invalid="ignore"):
+            ground = np.isfinite(scan_h) & (scan_h > np.asarray(ground_m, np.float32) - DROP_M)
+        near = cv2.dilate(ground.view(np.uint8), np.ones((5, 5), np.uint8)).astype(np.bool_)
+        found_near = cv2.dilate(cells.view(np.uint8), np.ones((11, 11), np.uint8)).astype(np.bool_)
+        held &= ~(~cells & (ground | (near & drop_band(emap) & ~found_near)))
+        count = cv2.boxFilter(
+            held.view(np.uint8), cv2.CV_16U, (5, 5), normalize=False, borderType=cv2.BORDER_CONSTANT
+        )
+        held &= cells | (count >= GAP_MIN_CELLS)
+        seen[~held] = -np.inf
+    return ObstacleMap(held, x0, y0, res, pose, seen, np.full(cells.shape, np.nan, np.float32))
 
 
 def grow_holes(

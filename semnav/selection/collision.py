@@ -45,7 +45,7 @@ How this module applies the equation
   ``blocked_near`` makes them collide between ``near_m[0]`` and ``near_m[1]`` from the robot, where
   the LiDAR sees flat ground in every footprint, so that a footprint with no return is a drop
   (a hole, a ditch: a negative obstacle shows only as the shadow beyond its rim) or the shadow of
-  an obstacle; ``holes`` makes a footprint collide where `hole_map` finds a drop in it (cells the
+  an obstacle; ``holes`` makes a footprint collide where `FootprintMap.hole` finds a drop in it (cells the
   LiDAR would have put a ring on had the ground been there, `gap_cells`), known or not: a hole
   narrower than the footprint leaves returns around it. Points off the map are unknown.
 * Only climbs are tested (theta > theta_max, signed as in the paper); drops are not.
@@ -91,8 +91,9 @@ class FootprintMap:
         drop cells: a hole inside the blind ring, where no scan sees it, stays a hole. The drops
         this scan found are not searched again."""
         out = replace(self, remembered=cells)
-        if "_drops" in self.__dict__:
-            out.__dict__["_drops"] = self.__dict__["_drops"]  # cached_property's slot
+        for name in ("_drops", "ground_m"):  # cached_property slots that do not read `remembered`
+            if name in self.__dict__:
+                out.__dict__[name] = self.__dict__[name]
         return out
 
     @cached_property
@@ -104,7 +105,7 @@ class FootprintMap:
         seen = np.zeros(emap.shape, np.bool_)
         if emap.low_m is not None:
             # A drop seen: the footprint's lowest return far below its highest and below the
-            # ground plane (a ditch whose floor or far wall the beams reach).
+            # ground around it (a ditch whose floor or far wall the beams reach).
             highest = np.finfo(np.float32).max
             kernel = np.ones((self.kernel_cells, self.kernel_cells), np.uint8)
             low = cv2.erode(np.where(np.isnan(emap.low_m), highest, emap.low_m).astype(np.float32), kernel)
@@ -123,7 +124,7 @@ class FootprintMap:
 
     @cached_property
     def hole(self) -> NDArray[np.bool_] | None:
-        """(n_x, n_y) hole footprints: those holding a drop cell (`hole_map`), and those with a drop
+        """(n_x, n_y) hole footprints: those holding a drop cell (`gap_cells`, or a remembered one), and those with a drop
         seen into; None without the LiDAR's geometry. Computed on first use (unknown.mode holes only)."""
         drops = self._drops
         if drops is None:
@@ -139,7 +140,7 @@ class FootprintMap:
         """(n_x, n_y) the map cells of the holes `hole` found, for the local planner's obstacle map
         (which tests the robot's centre against a clearance, not a footprint): the drop cells, and
         the cells a footprint with a drop seen into covers that hold no return or one far below the
-        ground plane (a ditch's floor). None where `hole` is None."""
+        ground around it (a ditch's floor), and the remembered ones. None where `hole` is None."""
         drops = self._drops
         if drops is None or self.source is None:
             return None
@@ -374,7 +375,7 @@ def gap_cells(emap: ElevationMap) -> NDArray[np.bool_]:
     comes back up to N's height (within `GAP_TOL_M`: not a slope falling away, nor the ground
     behind an obstacle whose top is N) and no known cell in front hides it (a line of sight over
     the ground interpolated between N and the far side). Only past the blind ring and while the
-    ring spacing stays under 0.8 d_foot at 0.9 m (`hole_map`'s band). A hole narrower than the
+    ring spacing stays under 0.8 d_foot at 0.9 m (`_band`). A hole narrower than the
     robot's footprint counts as well: the footprint-wide "no return at all" test never sees it.
     """
     H = float(emap.sensor_z_m)
@@ -404,15 +405,6 @@ def gap_cells(emap: ElevationMap) -> NDArray[np.bool_]:
         out.view(np.uint8), cv2.CV_16U, (5, 5), normalize=False, borderType=cv2.BORDER_CONSTANT
     )
     return out & (near >= GAP_MIN_CELLS)
-
-
-def hole_map(emap: ElevationMap, z_fp: NDArray[np.float32], footprint_m: float) -> NDArray[np.bool_]:
-    """Negative obstacles from the LiDAR alone (ours): (n_x, n_y) footprint centres whose footprint
-    holds a drop cell (`gap_cells`). `z_fp` is unused (kept for the callers' signature)."""
-    del z_fp
-    n = max(1, 2 * round(footprint_m / emap.resolution_m / 2.0 - 0.5) + 1)
-    cells = gap_cells(emap)
-    return cv2.dilate(cells.view(np.uint8), np.ones((n, n), np.uint8)).astype(np.bool_)
 
 
 @dataclass(frozen=True)
@@ -469,7 +461,7 @@ def _filter_kernel(
     length: NDArray[np.float64],  # (K,) arc length sampled [m]
     z_max: NDArray[np.float32],  # (n_x, n_y) footprint max; NaN = unknown
     span: NDArray[np.float32],  # (n_x, n_y) footprint's largest cell span [m]; NaN = none
-    hole: NDArray[np.bool_],  # (n_x, n_y) hole footprints (`hole_map`), for unknown.mode holes
+    hole: NDArray[np.bool_],  # (n_x, n_y) hole footprints (`FootprintMap.hole`), for unknown.mode holes
     x0: float,
     y0: float,
     res: float,

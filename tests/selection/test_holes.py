@@ -185,8 +185,9 @@ def test_remembered_holes_move_with_odometry_and_stay_whole() -> None:
 
 @pytest.mark.parametrize("grade", [0.0, -0.08])
 def test_the_ground_before_a_thick_hedge_is_no_hole(grade: float) -> None:
-    # Eval route 5: a hedge 2.5 m thick whose tops filled most of the 3 m window lifted the
-    # window's median "ground" to them, and the ground in front of it became a drop seen into.
+    # A guard, not route 5's case: there, bushes whose tops filled most of the 3 m window lifted
+    # its median "ground" to them (hence GROUND_PERCENTILE 25), but this solid block gives no hole
+    # with the median either (checked with 50); route 5's figures are in docs/EVAL.md.
     emap, fmap = maps(graded(scene(Block(4.0, 1.0, half_width_m=6.0, depth_m=2.5)), grade))
     assert fmap.hole is not None and fmap.hole_cells is not None
     assert not fmap.hole_cells.any() and not fmap.hole[box(emap, (0.0, 6.5), (-6.0, 6.0))].any()
