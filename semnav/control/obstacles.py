@@ -13,7 +13,7 @@ from each cell to the nearest obstacle cell.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import TYPE_CHECKING
 
@@ -23,7 +23,13 @@ from numpy.typing import NDArray
 
 from semnav.geometry import Pose2D
 from semnav.jit import njit, warms
-from semnav.selection.collision import DROP_M, GAP_MIN_CELLS, drop_band
+from semnav.selection.collision import (
+    GAP_MIN_CELLS,
+    GAP_TOL_M,
+    drop_band,
+    ground_in_front,
+    local_ground,
+)
 
 if TYPE_CHECKING:
     from semnav.selection.elevation import ElevationMap
@@ -41,6 +47,10 @@ class ObstacleMap:
     pose: Pose2D  # odom pose of the base frame the map is in
     seen_s: NDArray[np.float32] | None = None  # (H, W) when each obstacle cell was last seen; -inf: free
     top_m: NDArray[np.float32] | None = None  # (H, W) obstacle top seen at each obstacle cell [m]; NaN: free
+    # `remember_holes` only: (N, 2) the held cells' sub-cell points in the odometry frame [m], and
+    # (N,) when each was found [s]; None elsewhere
+    points_odom: NDArray[np.float64] | None = field(default=None, repr=False, compare=False)
+    points_seen_s: NDArray[np.float32] | None = field(default=None, repr=False, compare=False)
 
     @cached_property
     def clearance_m(self) -> NDArray[np.float32]:
@@ -227,37 +237,90 @@ def remember_holes(
     memory_s: float,
 ) -> ObstacleMap:
     """The hole cells of this scan (`cells`, `FootprintMap.hole_cells`) and those earlier scans
-    found within `memory_s`, moved with odometry into `emap`'s grid (`_warp_seen`).
+    found within `memory_s`, moved with odometry into `emap`'s grid.
+
+    The memory is kept as points in the odometry frame (2 x 2 a found cell, `points_odom`) and laid
+    into each scan's grid: resampling the last scan's grid instead rounded each scan's motion to
+    whole cells, and at 0.3 m/s (0.3 cells a scan) the remembered hole moved with the robot (the
+    closed-loop hole test, eval route 4: the near rim 0.9 m behind where it was).
 
     A remembered cell stays until this scan (`scan_height_m`, its own returns) shows ground there:
-    a return at ground level (above `ground_m`, the ground around it, less `DROP_M`) in the cell,
-    or, where the scan would have found the hole (`drop_band`) and found none of it within 0.5 m,
-    one within 0.2 m (the rings on level ground leave the cells between them empty). A return from
-    a hole's floor or far wall does not free it; nor does anything inside the blind ring, which no
-    scan sees. What is left in pieces (fewer than `GAP_MIN_CELLS` in 5x5 cells) goes too, as a
+    a return at ground level (no more than `GAP_TOL_M` below the ground around it) in the cell
+    and in every held cell beside it that stays (a hole's edge cells catch its far wall's top and its rims'
+    returns, a few a scan: those freed, the next scan's edge went, and 40 % of a hole was gone in
+    6 s as the robot came up to it),
+    or, in a cell with no return of its own where the scan would have found the hole (`drop_band`)
+    and found none of it within 0.5 m, one within 0.2 m (the rings on level ground leave the cells between them empty) where the ray
+    to it crosses ground seen past the blind ring (`ground_in_front`: with the near rim inside the
+    blind ring, that scan could not have found the hole). A cell's own return below ground keeps
+    it: a shallow hole's floor seen from near by is no gap, and its rim's returns 0.2 m away freed
+    46 cells of its near half in one scan (eval route 4, BaseL: into the hole at 154.4 s). The ground
+    around is `local_ground` of the returns outside the held holes (`ground_m` without lowest
+    returns): a hole's own floor, which the beams reach from near by, pulled the ground down to it,
+    and a 0.5 m deep hole's floor, 0.4 m below its rims, read as ground. A return from a hole's floor
+    or lower far wall does not free it; nor does anything inside the blind ring, which no scan sees. What is left in pieces (fewer than `GAP_MIN_CELLS` in 5x5 cells) goes too, as a
     lone drop cell does. Only `obstacle` and `seen_s` of the result are read (no clearance).
     """
     x0, y0 = emap.origin_m
     res = emap.resolution_m
     seen = np.full(cells.shape, -np.inf, np.float32)
-    if old is not None and old.seen_s is not None and memory_s > 0:
-        seen = _warp_seen(old, pose, x0, y0, res, cells.shape)
-        seen[seen < np.float32(now - memory_s)] = -np.inf
+    pts = np.zeros((0, 2), np.float64)
+    pts_s = np.zeros(0, np.float32)
+    if old is not None and old.points_odom is not None and old.points_seen_s is not None and memory_s > 0:
+        live = old.points_seen_s >= np.float32(now - memory_s)
+        pts, pts_s = old.points_odom[live], old.points_seen_s[live]
+        idx, inside = _cells_of(pose.to_base(pts), x0, y0, res, cells.shape)
+        pts, pts_s, idx = pts[inside], pts_s[inside], idx[inside]
+        np.maximum.at(seen.reshape(-1), idx, pts_s)
+        keep = ~cells.reshape(-1)[idx]  # a cell found again gets fresh points (below)
+        pts, pts_s = pts[keep], pts_s[keep]
     seen[cells] = np.float32(now)
     held = seen > -np.inf
     if (held & ~cells).any():
         scan_h = np.asarray(scan_height_m, np.float32)
+        if emap.low_m is not None:
+            ground_m = local_ground(np.where(held, np.nan, emap.low_m).astype(np.float32), res)
         with np.errstate(invalid="ignore"):
-            ground = np.isfinite(scan_h) & (scan_h > np.asarray(ground_m, np.float32) - DROP_M)
+            ground = np.isfinite(scan_h) & (scan_h >= np.asarray(ground_m, np.float32) - GAP_TOL_M)
         near = cv2.dilate(ground.view(np.uint8), np.ones((5, 5), np.uint8)).astype(np.bool_)
         found_near = cv2.dilate(cells.view(np.uint8), np.ones((11, 11), np.uint8)).astype(np.bool_)
-        held &= ~(~cells & (ground | (near & drop_band(emap) & ~found_near)))
+        could = near & drop_band(emap) & ~found_near & held & ~cells & ~np.isfinite(scan_h)
+        front = ground_in_front(emap, np.asarray(ground_m, np.float32), could)
+        # A hole's edge cells catch its far wall's top and its rims' returns: not where a held
+        # cell beside them, not freed here, has none, or one below ground (the hole's inside).
+        kept = held & ~ground & ~front
+        inside = cv2.dilate(kept.view(np.uint8), np.ones((3, 3), np.uint8)).astype(np.bool_)
+        held &= ~(~cells & ((ground & ~inside) | front))
         count = cv2.boxFilter(
             held.view(np.uint8), cv2.CV_16U, (5, 5), normalize=False, borderType=cv2.BORDER_CONSTANT
         )
         held &= cells | (count >= GAP_MIN_CELLS)
         seen[~held] = -np.inf
-    return ObstacleMap(held, x0, y0, res, pose, seen, np.full(cells.shape, np.nan, np.float32))
+    if len(pts):  # the points of freed cells go
+        idx, _ = _cells_of(pose.to_base(pts), x0, y0, res, cells.shape)
+        stay = held.reshape(-1)[idx]
+        pts, pts_s = pts[stay], pts_s[stay]
+    fi, fj = np.nonzero(cells)
+    if len(fi):  # 2 x 2 points a found cell: any cell of a later grid, turned or not, holds one
+        q = res * np.array([[-0.25, -0.25], [-0.25, 0.25], [0.25, -0.25], [0.25, 0.25]])
+        centres = np.stack([x0 + (fi + 0.5) * res, y0 + (fj + 0.5) * res], -1)
+        new = pose.to_odom((centres[:, None, :] + q[None]).reshape(-1, 2))
+        pts = np.concatenate([pts, new])
+        pts_s = np.concatenate([pts_s, np.full(len(new), np.float32(now), np.float32)])
+    return ObstacleMap(
+        held, x0, y0, res, pose, seen, np.full(cells.shape, np.nan, np.float32), pts, pts_s
+    )
+
+
+def _cells_of(
+    xy_base: NDArray[np.float64], x0: float, y0: float, res: float, shape: tuple[int, ...]
+) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    """(N,) flat index of the grid cell under each base-frame point (0 off the grid), and (N,)
+    whether it lies on the grid."""
+    i = np.floor((xy_base[:, 0] - x0) / res).astype(np.int64)
+    j = np.floor((xy_base[:, 1] - y0) / res).astype(np.int64)
+    inside = (i >= 0) & (i < shape[0]) & (j >= 0) & (j < shape[1])
+    return np.where(inside, i * shape[1] + j, 0), inside
 
 
 def grow_holes(
@@ -274,35 +337,6 @@ def grow_holes(
         return cells
     disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * n + 1, 2 * n + 1))
     return cv2.dilate(cells.view(np.uint8), disk).astype(np.bool_)
-
-
-def _warp_seen(
-    old: ObstacleMap, pose: Pose2D, x0: float, y0: float, res: float, shape: tuple[int, ...]
-) -> NDArray[np.float32]:
-    """(n_x, n_y) `old.seen_s` resampled into the grid at (x0, y0, res) of base frame `pose`: each
-    new cell takes the old cell under its centre (nearest), -inf off the old grid. Unlike moving
-    each old cell to one new cell (`remember_obstacles`), a turn leaves no empty cells between
-    them, so a region carried for many scans stays whole."""
-    assert old.seen_s is not None
-    rel = old.pose.relative_to(pose)  # the old base frame in the new one: p_new = R p_old + t
-    c, s = math.cos(rel.yaw_rad), math.sin(rel.yaw_rad)
-    rt = np.array([[c, s], [-s, c]])  # R^T
-    r_old = old.resolution_m
-    # old index (io, jo) of new cell (i, j): p_old = R^T (p_new - t), p_new = origin + res (idx + 0.5)
-    a = rt * (res / r_old)
-    b = (
-        rt @ np.array([x0 + 0.5 * res - rel.x_m, y0 + 0.5 * res - rel.y_m]) - [old.x_min_m, old.y_min_m]
-    ) / r_old - 0.5
-    # cv2 works in (col, row) = (j, i): swap both sides
-    m = np.array([[a[1, 1], a[1, 0], b[1]], [a[0, 1], a[0, 0], b[0]]], np.float64)
-    return cv2.warpAffine(
-        old.seen_s,
-        m,
-        (int(shape[1]), int(shape[0])),
-        flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-        borderMode=cv2.BORDER_CONSTANT,
-        borderValue=float("-inf"),
-    ).astype(np.float32)
 
 
 @njit

@@ -111,7 +111,7 @@ class FootprintMap:
             low = cv2.erode(np.where(np.isnan(emap.low_m), highest, emap.low_m).astype(np.float32), kernel)
             with np.errstate(invalid="ignore"):
                 seen = (low < self.ground_m - DROP_M) & (self.z_max_m - low > DROP_M)
-        return gap_cells(emap), seen
+        return gap_cells(emap, self.ground_m), seen
 
     @cached_property
     def ground_m(self) -> NDArray[np.float32]:
@@ -252,9 +252,10 @@ def _on_arc(h, ci, cj):  # pragma: no cover - compiled
 
 
 @njit
-def _gap_kernel(h, x0, y0, res, sx, sy, H, d_el, r_lo, r_hi, reach, tol, out):  # pragma: no cover - compiled
+def _gap_kernel(h, g, rim, x0, y0, res, sx, sy, H, d_el, r_lo, r_hi, reach, tol, out):  # pragma: no cover - compiled
     """Per unknown cell in the band: the gap along its ray, from the last known cell before it (N,
-    range r_n, height z_n) to the first one after it (F, r_f); a drop where that gap is longer than
+    range r_n, height z_n, no more than `rim` above the ground g there) to the first one after it
+    (F, r_f); a drop where that gap is longer than
     the level ground's ring spacing allows, the ground beyond comes back up to z_n, and no known
     cell in front hides the ground there (each casts its line of sight over the ground
     interpolated from N to the far side)."""
@@ -279,8 +280,8 @@ def _gap_kernel(h, x0, y0, res, sx, sy, H, d_el, r_lo, r_hi, reach, tol, out):  
                     rn, zn = rr, h[ci, cj]
                     break
                 rr -= step
-            if rn < 0 or zn >= H or not _on_arc(h, ci, cj):
-                continue
+            if rn < 0 or zn >= H or zn > g[ci, cj] + rim or not _on_arc(h, ci, cj):
+                continue  # nothing before it, or N is an obstacle's top (its shadow), or a lone return
             grade = 0.0  # the ground's rise per metre toward N, from a known cell ~1 m before it
             rr = rn - 0.8
             while rr > max(rn - 2.0, step):
@@ -334,12 +335,69 @@ def _gap_kernel(h, x0, y0, res, sx, sy, H, d_el, r_lo, r_hi, reach, tol, out):  
             out[i, j] = not hidden
 
 
+@njit
+def _front_kernel(h, g, rim, x0, y0, res, sx, sy, r_lo, ii, jj, out):  # pragma: no cover - compiled
+    """Per cell (ii[k], jj[k]): whether the last known cell before it on its ray lies past r_lo and
+    at ground level (no more than `rim` above g there): a near side `_gap_kernel` could start from."""
+    n_x, n_y = h.shape
+    step = 0.5 * res
+    for k in range(ii.shape[0]):
+        dx = x0 + (ii[k] + 0.5) * res - sx
+        dy = y0 + (jj[k] + 0.5) * res - sy
+        r = np.sqrt(dx * dx + dy * dy)
+        out[k] = False
+        if r <= r_lo:
+            continue
+        ux, uy = dx / r, dy / r
+        rr = r - step
+        while rr > r_lo:
+            ci, cj = _ray_cell(x0, y0, res, sx, sy, ux, uy, rr, n_x, n_y)
+            if ci >= 0 and not np.isnan(h[ci, cj]):
+                out[k] = h[ci, cj] <= g[ci, cj] + rim
+                break
+            rr -= step
+
+
+def ground_in_front(emap: ElevationMap, ground_m: NDArray[np.float32], cells: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """(n_x, n_y) of `cells`, those `gap_cells` could have found a drop in this scan: the last
+    return before each on its ray lies past the blind ring and at ground level (`GAP_RIM_M`). A
+    cell whose near side is inside the blind ring, or behind an obstacle's top, is not one: no
+    scan tells there whether ground is missing."""
+    out = np.zeros(emap.shape, np.bool_)
+    if emap.sensor_z_m <= 0 or emap.ring_step_rad <= 0 or not cells.any():
+        return out
+    ii, jj = np.nonzero(cells)
+    hit = np.zeros(ii.shape[0], np.bool_)
+    sx, sy = emap.sensor_xy_m
+    _front_kernel(
+        np.ascontiguousarray(emap.height_m, dtype=np.float32),
+        np.ascontiguousarray(np.nan_to_num(ground_m, nan=np.inf), dtype=np.float32),
+        GAP_RIM_M,
+        float(emap.origin_m[0]),
+        float(emap.origin_m[1]),
+        float(emap.resolution_m),
+        float(sx),
+        float(sy),
+        _band(emap)[0],
+        ii.astype(np.int64),
+        jj.astype(np.int64),
+        hit,
+    )
+    out[ii[hit], jj[hit]] = True
+    return out
+
+
 #: Unknown cells along a ray are looked through this far for the far side of a drop [m].
 GAP_REACH_M = 3.0
 #: A drop cell needs this many drop cells in its 5x5 cells (itself included).
 GAP_MIN_CELLS = 6
 #: The ground beyond a drop comes back to within this of the near side's height [m].
 GAP_TOL_M = 0.15
+#: A drop's near rim (N) is ground: its highest return at most this above the ground around it
+#: (`local_ground`) [m]. Higher, N is an obstacle's top (a bush, a low wall) and the unknown cells
+#: behind it are its shadow, whatever the far side: behind a 0.7 m bush, a 1.5 m wall's face came
+#: back "up to the rim" and its grass was a drop (eval route 4, NoCol: 50-200 false cells a scan).
+GAP_RIM_M = 0.3
 
 
 def _band(emap: ElevationMap) -> tuple[float, float]:
@@ -364,16 +422,17 @@ def drop_band(emap: ElevationMap) -> NDArray[np.bool_]:
     return (r > r_lo) & (r <= r_hi)
 
 
-def gap_cells(emap: ElevationMap) -> NDArray[np.bool_]:
+def gap_cells(emap: ElevationMap, ground_m: NDArray[np.float32] | None = None) -> NDArray[np.bool_]:
     """(n_x, n_y) unknown cells that lie in a drop (ours): cells the LiDAR would have put a ring
-    on, had the ground been there.
+    on, had the ground been there. `ground_m` (n_x, n_y) is the ground around each cell
+    (`local_ground`; computed here when None, the base frame's z = 0 without lowest returns).
 
     On level ground a spinning LiDAR at height H lays its rings r^2 d_el / (H - z) apart at range
     r on ground at height z. Along each ray from the sensor, a run of unknown cells from the last
     return before it (N) to the first one after (F) longer than two ring spacings is a drop
     (a hole or ditch whose near rim is N and whose far wall or far rim is F) when the ground past F
-    comes back up to N's height (within `GAP_TOL_M`: not a slope falling away, nor the ground
-    behind an obstacle whose top is N) and no known cell in front hides it (a line of sight over
+    comes back up to N's height (within `GAP_TOL_M`: not a slope falling away), N is ground (within
+    `GAP_RIM_M` of the ground there: not an obstacle's top, behind which lies its shadow) and no known cell in front hides it (a line of sight over
     the ground interpolated between N and the far side). Only past the blind ring and while the
     ring spacing stays under 0.8 d_foot at 0.9 m (`_band`). A hole narrower than the
     robot's footprint counts as well: the footprint-wide "no return at all" test never sees it.
@@ -384,8 +443,16 @@ def gap_cells(emap: ElevationMap) -> NDArray[np.bool_]:
         return out
     r_lo, r_hi = _band(emap)
     sx, sy = emap.sensor_xy_m
+    if ground_m is None:
+        ground_m = (
+            np.zeros(emap.shape, np.float32)
+            if emap.low_m is None
+            else local_ground(emap.low_m, emap.resolution_m)
+        )
     _gap_kernel(
         np.ascontiguousarray(emap.height_m, dtype=np.float32),
+        np.ascontiguousarray(np.nan_to_num(ground_m, nan=np.inf), dtype=np.float32),
+        GAP_RIM_M,
         float(emap.origin_m[0]),
         float(emap.origin_m[1]),
         float(emap.resolution_m),
@@ -444,9 +511,12 @@ _MODES = {
 
 
 #: A footprint whose lowest return lies this far below both the ground around it (`local_ground`)
-#: and its highest return holds a drop: a hole or ditch seen into (unknown.mode holes) [m]. 0.42 m is the step
-#: Eq. (filtro-col) blocks upwards at 25 deg over the 0.9 m baseline.
-DROP_M = 0.42
+#: and its highest return holds a drop: a hole or ditch seen into (unknown.mode holes) [m]. Lower
+#: than the 0.42 m step Eq. (filtro-col) blocks upwards (25 deg over the 0.9 m baseline): a sheer
+#: drop tips the robot where a ramp of the same rise does not, and a hole's floor reads high (the
+#: highest return per cell, the far wall's foot): the worlds' shallowest holes, 0.5 m deep, read
+#: 0.38-0.40 m, and at 0.42 m one became ground as the robot came up to it (eval route 4, BaseL).
+DROP_M = 0.3
 
 #: `CollisionResult.reason` codes.
 REASON_NONE, REASON_SLOPE, REASON_UNSEEN_GROUND, REASON_UNKNOWN, REASON_WAYPOINT = 0, 1, 2, 3, 4

@@ -103,6 +103,60 @@ def test_a_bush_below_the_robot_is_no_hole(grade: float) -> None:
     assert not fmap.hole.any() and not fmap.hole_cells.any()
 
 
+def test_the_shadow_behind_a_bush_before_a_wall_is_no_hole(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Eval route 4 (NoCol, holes mode): a 0.7 m bush 3-4.5 m ahead, grass behind it in its shadow,
+    # and a 1.5 m wall 7 m ahead. The wall's face "came back up to" the bush's top, so the shadow
+    # was a drop: 50-200 false hole cells a scan. A drop's near side must be ground (GAP_RIM_M).
+    from semnav.selection import collision
+
+    world = scene(Block(3.2, 0.7, half_width_m=1.5, depth_m=1.3))
+    add_block_rel(world, (ROBOT_XY[0] + 7.2, ROBOT_XY[0] + 7.5), (ROBOT_XY[1] - 4.0, ROBOT_XY[1] + 4.0), 1.5)
+    shadow = (4.6, 7.0), (-1.2, 1.2)
+    emap, fmap = maps(world)
+    assert np.isnan(emap.height_m[box(emap, *shadow)]).mean() > 0.5  # the grass there is unseen
+    assert fmap.hole_cells is not None and not fmap.hole_cells[box(emap, *shadow)].any()
+    monkeypatch.setattr(collision, "GAP_RIM_M", np.inf)  # any near side: the case it was
+    _, before = maps(world)
+    assert before.hole_cells is not None and before.hole_cells[box(emap, *shadow)].sum() > 20
+
+
+def test_a_shallow_hole_seen_into_is_a_hole(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Eval route 4 (BaseL): a 0.5 m deep hole whose floor the beams reached from 2-3 m away read
+    # 0.38-0.40 m below its rims (the highest return per cell), under the old 0.42 m drop: the
+    # scan called its floor ground and freed the remembered hole, and the robot drove into it.
+    from semnav.selection import collision
+
+    hole = (2.9, 4.5), (-0.8, 0.8)
+    emap, fmap = maps(hole_scene(2.9, 0.5, 1.6, 0.8))
+    assert emap.low_m is not None and np.nanmin(emap.low_m[box(emap, *hole)]) > -0.5  # its floor, seen
+    assert fmap.hole_cells is not None and fmap.hole_cells[box(emap, *hole)].mean() > 0.6
+    monkeypatch.setattr(collision, "DROP_M", 0.42)
+    _, before = maps(hole_scene(2.9, 0.5, 1.6, 0.8))
+    assert before.hole_cells is not None and before.hole_cells[box(emap, *hole)].mean() < 0.5
+
+
+def test_a_remembered_hole_keeps_its_edges_and_its_floor() -> None:
+    # The same BaseL run: each scan's returns at ground level in a hole's edge cells (its far
+    # wall's top, its rims) freed a few; the next scan's edge went too, and 40 % of the hole was
+    # gone in 6 s. Ground in a cell frees it only where the held cells beside it go as well, and a
+    # return from a hole's floor frees nothing.
+    from semnav.control.obstacles import remember_holes
+    from semnav.geometry import Pose2D
+
+    far, ffar = maps(hole_scene(4.5, 0.5, 1.6, 0.8))
+    assert ffar.hole_cells is not None
+    mem1 = remember_holes(ffar.hole_cells, far, far.height_m, ffar.ground_m, Pose2D(0.0, 0.0, 0.0), None, 0.0, 20.0)
+    inside = box(far, (4.7, 5.9), (-0.6, 0.6))
+    assert mem1.obstacle[inside].mean() > 0.5
+    # 1.6 m on: the near rim at 2.9 m, the floor seen; this scan finds no hole cell of its own.
+    near, fnear = maps(hole_scene(2.9, 0.5, 1.6, 0.8))
+    mem2 = remember_holes(
+        np.zeros(near.shape, np.bool_), near, near.height_m, fnear.ground_m, Pose2D(1.6, 0.0, 0.0), mem1, 1.0, 20.0
+    )
+    held = mem2.obstacle[box(near, (3.1, 4.3), (-0.6, 0.6))]
+    assert held.mean() >= 0.9 * mem1.obstacle[inside].mean()
+
+
 def add_block_rel(world: World, x_m: tuple[float, float], y_m: tuple[float, float], height_m: float) -> None:
     """A block `height_m` above the ground under it (world coordinates, arrays [y, x])."""
     r = world.resolution_m
@@ -202,3 +256,31 @@ def test_a_thinned_cloud_makes_no_holes() -> None:
     emap = build_elevation_map(thin, CFG.elevation, CFG.robot.height_m, CFG.lidar)
     fmap = footprint_max_map(emap, CFG.robot.footprint_m)
     assert fmap.hole is not None and not fmap.hole.any()
+
+
+def test_a_remembered_hole_stays_put_while_the_robot_creeps() -> None:
+    # The closed-loop hole test (and eval route 4): at 0.3 m/s, 0.03 m a scan (0.3 cells), the
+    # old memory resampled its last grid each scan, rounded the motion away, and the hole moved
+    # with the robot: its near rim 0.9 m on after 3 s, and the robot drove into it.
+    import dataclasses
+
+    from semnav.control.obstacles import remember_holes
+    from semnav.geometry import Pose2D
+
+    far, ffar = maps(hole_scene(4.5, 0.7, 1.6, 0.8))
+    assert ffar.hole_cells is not None
+    mem = remember_holes(ffar.hole_cells, far, far.height_m, ffar.ground_m, Pose2D(0.0, 0.0, 0.0), None, 0.0, 20.0)
+
+    def odom_x(m, pose: Pose2D) -> tuple[float, float]:
+        i, _ = np.nonzero(m.obstacle)
+        x = far.origin_m[0] + (i + 0.5) * far.resolution_m + pose.x_m
+        return float(np.percentile(x, 2)), float(np.percentile(x, 98))
+
+    before = odom_x(mem, Pose2D(0.0, 0.0, 0.0))
+    blank = dataclasses.replace(far, height_m=np.full(far.shape, np.nan, np.float32))  # no returns
+    none = np.zeros(far.shape, np.bool_)
+    for k in range(1, 31):
+        pose = Pose2D(0.03 * k, 0.0, 0.0)
+        mem = remember_holes(none, blank, blank.height_m, ffar.ground_m, pose, mem, 0.1 * k, 20.0)
+    after = odom_x(mem, pose)
+    assert abs(after[0] - before[0]) <= 0.1 and abs(after[1] - before[1]) <= 0.1, (before, after)
