@@ -25,7 +25,9 @@ from semnav.geometry import Pose2D
 from semnav.jit import njit, warms
 from semnav.selection.collision import (
     GAP_MIN_CELLS,
+    GAP_RIM_M,
     GAP_TOL_M,
+    _front_kernel,
     drop_band,
     ground_in_front,
     local_ground,
@@ -307,9 +309,7 @@ def remember_holes(
         new = pose.to_odom((centres[:, None, :] + q[None]).reshape(-1, 2))
         pts = np.concatenate([pts, new])
         pts_s = np.concatenate([pts_s, np.full(len(new), np.float32(now), np.float32)])
-    return ObstacleMap(
-        held, x0, y0, res, pose, seen, np.full(cells.shape, np.nan, np.float32), pts, pts_s
-    )
+    return ObstacleMap(held, x0, y0, res, pose, seen, np.full(cells.shape, np.nan, np.float32), pts, pts_s)
 
 
 def _cells_of(
@@ -503,3 +503,8 @@ def _warm() -> None:
     origin = Pose2D(0.0, 0.0, 0.0)
     om.clearance_from_pose(origin, np.zeros((1, 13, 2)))  # (K, S, 2) as the DWA's rollouts
     om.least_clearance_from_pose(origin, np.zeros((1, 2)))
+    # `remember_holes`' test of a held cell's near side (only a held hole reaches it)
+    h = np.zeros((3, 3), np.float32)
+    hit = np.zeros(1, np.bool_)
+    idx = np.ones(1, np.int64)
+    _front_kernel(h, h, GAP_RIM_M, -1.5, -1.5, 1.0, 0.0, 0.0, 0.5, idx, idx, hit)

@@ -252,7 +252,9 @@ def _on_arc(h, ci, cj):  # pragma: no cover - compiled
 
 
 @njit
-def _gap_kernel(h, g, rim, x0, y0, res, sx, sy, H, d_el, r_lo, r_hi, reach, tol, out):  # pragma: no cover - compiled
+def _gap_kernel(
+    h, g, rim, x0, y0, res, sx, sy, H, d_el, r_lo, r_hi, reach, tol, out
+):  # pragma: no cover - compiled
     """Per unknown cell in the band: the gap along its ray, from the last known cell before it (N,
     range r_n, height z_n, no more than `rim` above the ground g there) to the first one after it
     (F, r_f); a drop where that gap is longer than
@@ -358,7 +360,9 @@ def _front_kernel(h, g, rim, x0, y0, res, sx, sy, r_lo, ii, jj, out):  # pragma:
             rr -= step
 
 
-def ground_in_front(emap: ElevationMap, ground_m: NDArray[np.float32], cells: NDArray[np.bool_]) -> NDArray[np.bool_]:
+def ground_in_front(
+    emap: ElevationMap, ground_m: NDArray[np.float32], cells: NDArray[np.bool_]
+) -> NDArray[np.bool_]:
     """(n_x, n_y) of `cells`, those `gap_cells` could have found a drop in this scan: the last
     return before each on its ray lies past the blind ring and at ground level (`GAP_RIM_M`). A
     cell whose near side is inside the blind ring, or behind an obstacle's top, is not one: no

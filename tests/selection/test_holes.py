@@ -145,13 +145,22 @@ def test_a_remembered_hole_keeps_its_edges_and_its_floor() -> None:
 
     far, ffar = maps(hole_scene(4.5, 0.5, 1.6, 0.8))
     assert ffar.hole_cells is not None
-    mem1 = remember_holes(ffar.hole_cells, far, far.height_m, ffar.ground_m, Pose2D(0.0, 0.0, 0.0), None, 0.0, 20.0)
+    mem1 = remember_holes(
+        ffar.hole_cells, far, far.height_m, ffar.ground_m, Pose2D(0.0, 0.0, 0.0), None, 0.0, 20.0
+    )
     inside = box(far, (4.7, 5.9), (-0.6, 0.6))
     assert mem1.obstacle[inside].mean() > 0.5
     # 1.6 m on: the near rim at 2.9 m, the floor seen; this scan finds no hole cell of its own.
     near, fnear = maps(hole_scene(2.9, 0.5, 1.6, 0.8))
     mem2 = remember_holes(
-        np.zeros(near.shape, np.bool_), near, near.height_m, fnear.ground_m, Pose2D(1.6, 0.0, 0.0), mem1, 1.0, 20.0
+        np.zeros(near.shape, np.bool_),
+        near,
+        near.height_m,
+        fnear.ground_m,
+        Pose2D(1.6, 0.0, 0.0),
+        mem1,
+        1.0,
+        20.0,
     )
     held = mem2.obstacle[box(near, (3.1, 4.3), (-0.6, 0.6))]
     assert held.mean() >= 0.9 * mem1.obstacle[inside].mean()
@@ -269,7 +278,9 @@ def test_a_remembered_hole_stays_put_while_the_robot_creeps() -> None:
 
     far, ffar = maps(hole_scene(4.5, 0.7, 1.6, 0.8))
     assert ffar.hole_cells is not None
-    mem = remember_holes(ffar.hole_cells, far, far.height_m, ffar.ground_m, Pose2D(0.0, 0.0, 0.0), None, 0.0, 20.0)
+    mem = remember_holes(
+        ffar.hole_cells, far, far.height_m, ffar.ground_m, Pose2D(0.0, 0.0, 0.0), None, 0.0, 20.0
+    )
 
     def odom_x(m, pose: Pose2D) -> tuple[float, float]:
         i, _ = np.nonzero(m.obstacle)
