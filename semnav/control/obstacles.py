@@ -241,66 +241,66 @@ def remember_holes(
     """The hole cells of this scan (`cells`, `FootprintMap.hole_cells`) and those earlier scans
     found within `memory_s`, moved with odometry into `emap`'s grid.
 
-    The memory is kept as points in the odometry frame (2 x 2 a found cell, `points_odom`) and laid
-    into each scan's grid: resampling the last scan's grid instead rounded each scan's motion to
-    whole cells, and at 0.3 m/s (0.3 cells a scan) the remembered hole moved with the robot (the
-    closed-loop hole test, eval route 4: the near rim 0.9 m behind where it was).
+    The memory is points in the odometry frame (2 x 2 a found cell, `points_odom`) laid into each
+    scan's grid. Resampling the last scan's grid instead rounded each scan's motion to whole cells:
+    at 0.3 m/s (0.3 cells a scan) the remembered hole moved with the robot, and the closed-loop
+    hole test drove into its near rim.
 
-    A remembered cell stays until this scan (`scan_height_m`, its own returns) shows ground there:
-    a return at ground level (no more than `GAP_TOL_M` below the ground around it) in the cell
-    and in every held cell beside it that stays (a hole's edge cells catch its far wall's top and its rims'
-    returns, a few a scan: those freed, the next scan's edge went, and 40 % of a hole was gone in
-    6 s as the robot came up to it),
-    or, in a cell with no return of its own where the scan would have found the hole (`drop_band`)
-    and found none of it within 0.5 m, one within 0.2 m (the rings on level ground leave the cells between them empty) where the ray
-    to it crosses ground seen past the blind ring (`ground_in_front`: with the near rim inside the
-    blind ring, that scan could not have found the hole). A cell's own return below ground keeps
-    it: a shallow hole's floor seen from near by is no gap, and its rim's returns 0.2 m away freed
-    46 cells of its near half in one scan (eval route 4, BaseL: into the hole at 154.4 s). The ground
-    around is `local_ground` of the returns outside the held holes (`ground_m` without lowest
-    returns): a hole's own floor, which the beams reach from near by, pulled the ground down to it,
-    and a 0.5 m deep hole's floor, 0.4 m below its rims, read as ground. A return from a hole's floor
-    or lower far wall does not free it; nor does anything inside the blind ring, which no scan sees. What is left in pieces (fewer than `GAP_MIN_CELLS` in 5x5 cells) goes too, as a
-    lone drop cell does. Only `obstacle` and `seen_s` of the result are read (no clearance).
+    A remembered cell stays until this scan (`scan_height_m`, its own returns) shows ground there,
+    measured against `local_ground` of the returns outside the held holes (`ground_m` where the
+    map kept no lowest returns): a hole's floor, seen from near by, pulled the ground down to it.
+
+    * A return at ground level (no more than `GAP_TOL_M` below that ground) in the cell, and in
+      every held cell beside it that stays: a hole's edge cells catch its far wall's top and its
+      rims' returns, a few a scan, and 40 % of a hole went in 6 s as the robot came up to it.
+    * In a cell with no return of its own, where the scan would have found the hole (`drop_band`)
+      and found none of it within 0.5 m: ground within 0.2 m (the rings on level ground leave the
+      cells between them empty), if its ray crosses ground seen past the blind ring
+      (`ground_in_front`; with the near rim inside the blind ring no scan could have found it).
+    * What is left in pieces (fewer than `GAP_MIN_CELLS` in 5x5 cells) goes, as a lone drop cell.
+
+    A return from a hole's floor or lower far wall frees nothing (a 0.5 m hole's floor read 0.4 m
+    below its rims: eval route 4, BaseL drove into one so at 154.4 s); nor does anything inside the
+    blind ring, which no scan sees. Only `obstacle` and the points of the result are read.
     """
     x0, y0 = emap.origin_m
     res = emap.resolution_m
     seen = np.full(cells.shape, -np.inf, np.float32)
     pts = np.zeros((0, 2), np.float64)
     pts_s = np.zeros(0, np.float32)
+    idx = np.zeros(0, np.intp)  # flat cell of each point in this grid
     if old is not None and old.points_odom is not None and old.points_seen_s is not None and memory_s > 0:
         live = old.points_seen_s >= np.float32(now - memory_s)
-        pts, pts_s = old.points_odom[live], old.points_seen_s[live]
-        idx, inside = _cells_of(pose.to_base(pts), x0, y0, res, cells.shape)
-        pts, pts_s, idx = pts[inside], pts_s[inside], idx[inside]
+        i, j, inside = emap.cells(pose.to_base(old.points_odom[live]))
+        idx = (i * cells.shape[1] + j)[inside]
+        pts, pts_s = old.points_odom[live][inside], old.points_seen_s[live][inside]
         np.maximum.at(seen.reshape(-1), idx, pts_s)
         keep = ~cells.reshape(-1)[idx]  # a cell found again gets fresh points (below)
-        pts, pts_s = pts[keep], pts_s[keep]
+        pts, pts_s, idx = pts[keep], pts_s[keep], idx[keep]
     seen[cells] = np.float32(now)
     held = seen > -np.inf
     if (held & ~cells).any():
         scan_h = np.asarray(scan_height_m, np.float32)
-        if emap.low_m is not None:
+        if emap.low_m is not None:  # the ground around, without the held holes' own returns
             ground_m = local_ground(np.where(held, np.nan, emap.low_m).astype(np.float32), res)
+        ground_m = np.asarray(ground_m, np.float32)
         with np.errstate(invalid="ignore"):
-            ground = np.isfinite(scan_h) & (scan_h >= np.asarray(ground_m, np.float32) - GAP_TOL_M)
+            ground = np.isfinite(scan_h) & (scan_h >= ground_m - GAP_TOL_M)
         near = cv2.dilate(ground.view(np.uint8), np.ones((5, 5), np.uint8)).astype(np.bool_)
         found_near = cv2.dilate(cells.view(np.uint8), np.ones((11, 11), np.uint8)).astype(np.bool_)
         could = near & drop_band(emap) & ~found_near & held & ~cells & ~np.isfinite(scan_h)
-        front = ground_in_front(emap, np.asarray(ground_m, np.float32), could)
+        front = ground_in_front(emap, ground_m, could)
         # A hole's edge cells catch its far wall's top and its rims' returns: not where a held
         # cell beside them, not freed here, has none, or one below ground (the hole's inside).
         kept = held & ~ground & ~front
-        inside = cv2.dilate(kept.view(np.uint8), np.ones((3, 3), np.uint8)).astype(np.bool_)
-        held &= ~(~cells & ((ground & ~inside) | front))
+        inside_hole = cv2.dilate(kept.view(np.uint8), np.ones((3, 3), np.uint8)).astype(np.bool_)
+        held &= ~(~cells & ((ground & ~inside_hole) | front))
         count = cv2.boxFilter(
             held.view(np.uint8), cv2.CV_16U, (5, 5), normalize=False, borderType=cv2.BORDER_CONSTANT
         )
         held &= cells | (count >= GAP_MIN_CELLS)
         seen[~held] = -np.inf
-    if len(pts):  # the points of freed cells go
-        idx, _ = _cells_of(pose.to_base(pts), x0, y0, res, cells.shape)
-        stay = held.reshape(-1)[idx]
+        stay = held.reshape(-1)[idx]  # the points of freed cells go
         pts, pts_s = pts[stay], pts_s[stay]
     fi, fj = np.nonzero(cells)
     if len(fi):  # 2 x 2 points a found cell: any cell of a later grid, turned or not, holds one
@@ -310,17 +310,6 @@ def remember_holes(
         pts = np.concatenate([pts, new])
         pts_s = np.concatenate([pts_s, np.full(len(new), np.float32(now), np.float32)])
     return ObstacleMap(held, x0, y0, res, pose, seen, np.full(cells.shape, np.nan, np.float32), pts, pts_s)
-
-
-def _cells_of(
-    xy_base: NDArray[np.float64], x0: float, y0: float, res: float, shape: tuple[int, ...]
-) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
-    """(N,) flat index of the grid cell under each base-frame point (0 off the grid), and (N,)
-    whether it lies on the grid."""
-    i = np.floor((xy_base[:, 0] - x0) / res).astype(np.int64)
-    j = np.floor((xy_base[:, 1] - y0) / res).astype(np.int64)
-    inside = (i >= 0) & (i < shape[0]) & (j >= 0) & (j < shape[1])
-    return np.where(inside, i * shape[1] + j, 0), inside
 
 
 def grow_holes(

@@ -117,10 +117,9 @@ class FootprintMap:
     def ground_m(self) -> NDArray[np.float32]:
         """(n_x, n_y) the ground level around each cell (`local_ground`), where a drop's floor is
         measured from; the base frame's z = 0 where the map has no lowest returns."""
-        emap = self.source
-        if emap is None or emap.low_m is None:
+        if self.source is None:
             return np.zeros(self.z_max_m.shape, np.float32)
-        return local_ground(emap.low_m, emap.resolution_m)
+        return ground_around(self.source)
 
     @cached_property
     def hole(self) -> NDArray[np.bool_] | None:
@@ -193,6 +192,13 @@ def local_ground(low_m: NDArray[np.float32], resolution_m: float) -> NDArray[np.
     coarse = np.take_along_axis(np.sort(window, axis=2), rank[..., None], axis=2)[..., 0]
     coarse[n == 0] = np.nan
     return np.repeat(np.repeat(coarse, b, 0), b, 1)[:n_x, :n_y].astype(np.float32)
+
+
+def ground_around(emap: ElevationMap) -> NDArray[np.float32]:
+    """(n_x, n_y) `local_ground` of the map's lowest returns; the base frame's z = 0 where it kept none."""
+    if emap.low_m is None:
+        return np.zeros(emap.shape, np.float32)
+    return local_ground(emap.low_m, emap.resolution_m)
 
 
 def footprint_max_map(emap: ElevationMap, footprint_m: float) -> FootprintMap:
@@ -360,6 +366,23 @@ def _front_kernel(h, g, rim, x0, y0, res, sx, sy, r_lo, ii, jj, out):  # pragma:
             rr -= step
 
 
+def _ray_args(emap: ElevationMap, ground_m: NDArray[np.float32]) -> tuple:
+    """The arguments `_gap_kernel` and `_front_kernel` open with: heights, the ground around each
+    cell (NaN: no limit on the near side), `GAP_RIM_M`, the grid's origin and resolution, and the
+    sensor's place."""
+    sx, sy = emap.sensor_xy_m
+    return (
+        np.ascontiguousarray(emap.height_m, dtype=np.float32),
+        np.ascontiguousarray(np.nan_to_num(ground_m, nan=np.inf), dtype=np.float32),
+        GAP_RIM_M,
+        float(emap.origin_m[0]),
+        float(emap.origin_m[1]),
+        float(emap.resolution_m),
+        float(sx),
+        float(sy),
+    )
+
+
 def ground_in_front(
     emap: ElevationMap, ground_m: NDArray[np.float32], cells: NDArray[np.bool_]
 ) -> NDArray[np.bool_]:
@@ -372,21 +395,7 @@ def ground_in_front(
         return out
     ii, jj = np.nonzero(cells)
     hit = np.zeros(ii.shape[0], np.bool_)
-    sx, sy = emap.sensor_xy_m
-    _front_kernel(
-        np.ascontiguousarray(emap.height_m, dtype=np.float32),
-        np.ascontiguousarray(np.nan_to_num(ground_m, nan=np.inf), dtype=np.float32),
-        GAP_RIM_M,
-        float(emap.origin_m[0]),
-        float(emap.origin_m[1]),
-        float(emap.resolution_m),
-        float(sx),
-        float(sy),
-        _band(emap)[0],
-        ii.astype(np.int64),
-        jj.astype(np.int64),
-        hit,
-    )
+    _front_kernel(*_ray_args(emap, ground_m), _band(emap)[0], ii.astype(np.int64), jj.astype(np.int64), hit)
     out[ii[hit], jj[hit]] = True
     return out
 
@@ -429,7 +438,7 @@ def drop_band(emap: ElevationMap) -> NDArray[np.bool_]:
 def gap_cells(emap: ElevationMap, ground_m: NDArray[np.float32] | None = None) -> NDArray[np.bool_]:
     """(n_x, n_y) unknown cells that lie in a drop (ours): cells the LiDAR would have put a ring
     on, had the ground been there. `ground_m` (n_x, n_y) is the ground around each cell
-    (`local_ground`; computed here when None, the base frame's z = 0 without lowest returns).
+    (`ground_around` when None).
 
     On level ground a spinning LiDAR at height H lays its rings r^2 d_el / (H - z) apart at range
     r on ground at height z. Along each ray from the sensor, a run of unknown cells from the last
@@ -446,22 +455,8 @@ def gap_cells(emap: ElevationMap, ground_m: NDArray[np.float32] | None = None) -
     if H <= 0 or emap.ring_step_rad <= 0:
         return out
     r_lo, r_hi = _band(emap)
-    sx, sy = emap.sensor_xy_m
-    if ground_m is None:
-        ground_m = (
-            np.zeros(emap.shape, np.float32)
-            if emap.low_m is None
-            else local_ground(emap.low_m, emap.resolution_m)
-        )
     _gap_kernel(
-        np.ascontiguousarray(emap.height_m, dtype=np.float32),
-        np.ascontiguousarray(np.nan_to_num(ground_m, nan=np.inf), dtype=np.float32),
-        GAP_RIM_M,
-        float(emap.origin_m[0]),
-        float(emap.origin_m[1]),
-        float(emap.resolution_m),
-        float(sx),
-        float(sy),
+        *_ray_args(emap, ground_around(emap) if ground_m is None else ground_m),
         H,
         float(emap.ring_step_rad),
         r_lo,

@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from semnav.control.obstacles import ObstacleMap, remember_holes
+from semnav.geometry import Pose2D
 from semnav.lidar_intake import IntakeSettings, lidar_intake
 from semnav.selection.collision import FootprintMap, footprint_max_map
 from semnav.selection.elevation import ElevationMap, build_elevation_map
@@ -30,6 +32,20 @@ def maps(world: World) -> tuple[ElevationMap, FootprintMap]:
     pts, _ = lidar_intake(scan_points(CFG, world), np.eye(4), IntakeSettings.from_config(CFG))
     emap = build_elevation_map(pts, CFG.elevation, CFG.robot.height_m, CFG.lidar)
     return emap, footprint_max_map(emap, CFG.robot.footprint_m)
+
+
+def remember(
+    found: np.ndarray | None,
+    emap: ElevationMap,
+    fmap: FootprintMap,
+    pose: Pose2D,
+    old: ObstacleMap | None,
+    now: float,
+    memory_s: float = 20.0,
+) -> ObstacleMap:
+    """`remember_holes` on scan `emap` (its own heights, `fmap`'s ground): `found` (None: none)."""
+    cells = np.zeros(emap.shape, np.bool_) if found is None else found
+    return remember_holes(cells, emap, emap.height_m, fmap.ground_m, pose, old, now, memory_s)
 
 
 def graded(world: World, grade: float) -> World:
@@ -140,28 +156,14 @@ def test_a_remembered_hole_keeps_its_edges_and_its_floor() -> None:
     # wall's top, its rims) freed a few; the next scan's edge went too, and 40 % of the hole was
     # gone in 6 s. Ground in a cell frees it only where the held cells beside it go as well, and a
     # return from a hole's floor frees nothing.
-    from semnav.control.obstacles import remember_holes
-    from semnav.geometry import Pose2D
-
     far, ffar = maps(hole_scene(4.5, 0.5, 1.6, 0.8))
     assert ffar.hole_cells is not None
-    mem1 = remember_holes(
-        ffar.hole_cells, far, far.height_m, ffar.ground_m, Pose2D(0.0, 0.0, 0.0), None, 0.0, 20.0
-    )
+    mem1 = remember(ffar.hole_cells, far, ffar, Pose2D(0.0, 0.0, 0.0), None, 0.0)
     inside = box(far, (4.7, 5.9), (-0.6, 0.6))
     assert mem1.obstacle[inside].mean() > 0.5
     # 1.6 m on: the near rim at 2.9 m, the floor seen; this scan finds no hole cell of its own.
     near, fnear = maps(hole_scene(2.9, 0.5, 1.6, 0.8))
-    mem2 = remember_holes(
-        np.zeros(near.shape, np.bool_),
-        near,
-        near.height_m,
-        fnear.ground_m,
-        Pose2D(1.6, 0.0, 0.0),
-        mem1,
-        1.0,
-        20.0,
-    )
+    mem2 = remember(None, near, fnear, Pose2D(1.6, 0.0, 0.0), mem1, 1.0)
     held = mem2.obstacle[box(near, (3.1, 4.3), (-0.6, 0.6))]
     assert held.mean() >= 0.9 * mem1.obstacle[inside].mean()
 
@@ -179,44 +181,21 @@ def test_a_hole_stays_a_hole_inside_the_blind_ring() -> None:
     # Eval route 2 (holes mode): a 1.4 x 1.7 m hole found 3-8 m ahead passed into the blind ring
     # (2.85 m), no scan saw it there, the 3 s obstacle memory forgot it, and the robot turned into
     # it at 152 s. Found holes are remembered (collision.unknown.hole_memory_s), moved with odometry.
-    from semnav.control.obstacles import remember_holes
-    from semnav.geometry import Pose2D
-
     first, fmap1 = maps(hole_scene(4.5, 0.7, 1.6, 0.8))  # the hole 4.5-6.1 m ahead
     assert fmap1.hole_cells is not None and fmap1.hole_cells[box(first, (4.5, 6.1), (-0.8, 0.8))].any()
-    mem1 = remember_holes(
-        fmap1.hole_cells, first, first.height_m, fmap1.ground_m, Pose2D(0.0, 0.0, 0.0), None, 0.0, 20.0
-    )
+    mem1 = remember(fmap1.hole_cells, first, fmap1, Pose2D(0.0, 0.0, 0.0), None, 0.0)
     # 3 m on, the hole lies 1.5-3.1 m ahead: its near part inside the blind ring.
     second, fmap2 = maps(hole_scene(1.5, 0.7, 1.6, 0.8))
     inside = box(second, (1.6, 2.6), (-0.6, 0.6))
     assert fmap2.hole is not None and not fmap2.hole[inside].any()  # this scan alone: no hole there
     for memory_s, kept in ((20.0, True), (2.0, False)):
-        mem2 = remember_holes(
-            fmap2.hole_cells,
-            second,
-            second.height_m,
-            fmap2.ground_m,
-            Pose2D(3.0, 0.0, 0.0),
-            mem1,
-            3.0,
-            memory_s,
-        )
+        mem2 = remember(fmap2.hole_cells, second, fmap2, Pose2D(3.0, 0.0, 0.0), mem1, 3.0, memory_s)
         held = fmap2.with_remembered(mem2.obstacle)
         assert held.hole is not None and held.hole[inside].all() == kept
         assert held.hole_cells is not None and held.hole_cells[inside].any() == kept
     # Where a later scan returns from a remembered hole cell (a false hole, or a filled one), it is free.
     flat, fflat = maps(flat_world(60.0))
-    mem3 = remember_holes(
-        np.zeros(flat.shape, np.bool_),
-        flat,
-        flat.height_m,
-        fflat.ground_m,
-        Pose2D(0.0, 0.0, 0.0),
-        mem1,
-        1.0,
-        20.0,
-    )
+    mem3 = remember(None, flat, fflat, Pose2D(0.0, 0.0, 0.0), mem1, 1.0)
     was = mem1.obstacle[box(first, (4.5, 6.1), (-0.8, 0.8))]
     now = mem3.obstacle[box(flat, (4.5, 6.1), (-0.8, 0.8))]
     assert was.sum() > 50 and now.sum() < 0.5 * was.sum()  # between the rings no return comes
@@ -226,9 +205,6 @@ def test_a_hole_stays_a_hole_inside_the_blind_ring() -> None:
 def test_remembered_holes_move_with_odometry_and_stay_whole() -> None:
     # A 1.2 m square hole remembered at odom (5, 1); the robot then turns 35 deg and moves: the
     # hole lands where odometry puts it, every cell of it held (no gaps left by the turn).
-    from semnav.control.obstacles import remember_holes
-    from semnav.geometry import Pose2D
-
     emap, fmap = maps(flat_world(60.0))
     (x0, y0), r = emap.origin_m, emap.resolution_m
     xs = x0 + (np.arange(emap.shape[0]) + 0.5) * r
@@ -273,14 +249,9 @@ def test_a_remembered_hole_stays_put_while_the_robot_creeps() -> None:
     # with the robot: its near rim 0.9 m on after 3 s, and the robot drove into it.
     import dataclasses
 
-    from semnav.control.obstacles import remember_holes
-    from semnav.geometry import Pose2D
-
     far, ffar = maps(hole_scene(4.5, 0.7, 1.6, 0.8))
     assert ffar.hole_cells is not None
-    mem = remember_holes(
-        ffar.hole_cells, far, far.height_m, ffar.ground_m, Pose2D(0.0, 0.0, 0.0), None, 0.0, 20.0
-    )
+    mem = remember(ffar.hole_cells, far, ffar, Pose2D(0.0, 0.0, 0.0), None, 0.0)
 
     def odom_x(m, pose: Pose2D) -> tuple[float, float]:
         i, _ = np.nonzero(m.obstacle)
@@ -289,9 +260,8 @@ def test_a_remembered_hole_stays_put_while_the_robot_creeps() -> None:
 
     before = odom_x(mem, Pose2D(0.0, 0.0, 0.0))
     blank = dataclasses.replace(far, height_m=np.full(far.shape, np.nan, np.float32))  # no returns
-    none = np.zeros(far.shape, np.bool_)
     for k in range(1, 31):
         pose = Pose2D(0.03 * k, 0.0, 0.0)
-        mem = remember_holes(none, blank, blank.height_m, ffar.ground_m, pose, mem, 0.1 * k, 20.0)
+        mem = remember(None, blank, ffar, pose, mem, 0.1 * k)
     after = odom_x(mem, pose)
     assert abs(after[0] - before[0]) <= 0.1 and abs(after[1] - before[1]) <= 0.1, (before, after)
