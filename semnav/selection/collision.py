@@ -104,13 +104,11 @@ class FootprintMap:
             return None
         seen = np.zeros(emap.shape, np.bool_)
         if emap.low_m is not None:
-            # A drop seen: the footprint's lowest return far below its highest and below the
-            # ground around it (a ditch whose floor or far wall the beams reach).
-            highest = np.finfo(np.float32).max
+            # A drop seen: a footprint holding a return from below a rim the beam passed over (a
+            # ditch whose floor or far wall the beams reach, `seen_into_cells`).
             kernel = np.ones((self.kernel_cells, self.kernel_cells), np.uint8)
-            low = cv2.erode(np.where(np.isnan(emap.low_m), highest, emap.low_m).astype(np.float32), kernel)
-            with np.errstate(invalid="ignore"):
-                seen = (low < self.ground_m - DROP_M) & (self.z_max_m - low > DROP_M)
+            floor = seen_into_cells(emap, self.ground_m)
+            seen = cv2.dilate(floor.view(np.uint8), kernel).astype(np.bool_)
         return gap_cells(emap, self.ground_m), seen
 
     @cached_property
@@ -366,6 +364,83 @@ def _front_kernel(h, g, rim, x0, y0, res, sx, sy, r_lo, ii, jj, out):  # pragma:
             rr -= step
 
 
+@njit
+def _seen_kernel(
+    h, g, rim, x0, y0, res, sx, sy, low, H, r_lo, reach, drop, tol, shadow, out
+):  # pragma: no cover - compiled
+    """Per cell with a lowest return L (height z_l, range r): whether it lies in a drop seen into
+    past a near rim N on its ray. Back from L the walk passes unknown cells (the rim's shadow) and
+    returns within drop / 2 of z_l (the drop's floor) up to the first other return: N. z_l lies
+    more than `drop` below N carried on at the ground's grade before it, and below the ground
+    around L (g there); N is ground (no more than `rim` above g there), and the beam that returned from L passed over it (within `tol`), not
+    under it (a canopy). Where the walk reaches the blind ring (past r_lo, within `reach`) over
+    unknown cells at least `shadow` long, N is the ground the robot stands on (z = 0, or the ground
+    around L where that is lower: a downhill), and the ground past L comes back up to it within
+    `reach` (a far rim). A return counts as the floor where its cell's lowest return does (a far
+    wall's face spans from its foot to its top in one cell)."""
+    n_x, n_y = h.shape
+    step = 0.5 * res
+    for i in range(n_x):
+        for j in range(n_y):
+            out[i, j] = False
+            zl = low[i, j]
+            if np.isnan(zl) or zl >= H or not zl < g[i, j] - drop:
+                continue  # (both rims below are no higher than g: only a return below it can be in a drop)
+            dx = x0 + (i + 0.5) * res - sx
+            dy = y0 + (j + 0.5) * res - sy
+            r = np.sqrt(dx * dx + dy * dy)
+            if r <= r_lo:
+                continue
+            ux, uy = dx / r, dy / r
+            rn, zn = -1.0, 0.0
+            rk = r  # the nearest return the walk passed (the floor's near end)
+            stop = max(r - reach, r_lo)
+            rr = r - step
+            while rr > stop:
+                ci, cj = _ray_cell(x0, y0, res, sx, sy, ux, uy, rr, n_x, n_y)
+                if ci >= 0 and not np.isnan(h[ci, cj]):
+                    if low[ci, cj] >= zl + 0.5 * drop:  # (a far wall's face reaches its floor)
+                        rn, zn = rr, h[ci, cj]
+                        break
+                    rk = rr
+                rr -= step
+            if rn < 0:
+                if stop > r_lo:
+                    continue  # no rim within reach: a slope, or level ground
+                # The walk reached the blind ring: N is the ground the robot stands on, where the
+                # rim's shadow runs unseen from the blind ring to the floor (a slope has rings there).
+                # A downhill from the robot's feet widens the blind ring too: the rim is taken no
+                # higher than the ground around L (`local_ground`, the slope there), and the ground
+                # past L must come back up to it (within `tol`), as a hole's far rim does.
+                zn = min(g[i, j], 0.0)
+                if rk - r_lo < shadow or zl >= zn - drop:
+                    continue
+                rr = r + step
+                while rr <= r + reach and not out[i, j]:
+                    ci, cj = _ray_cell(x0, y0, res, sx, sy, ux, uy, rr, n_x, n_y)
+                    out[i, j] = ci >= 0 and h[ci, cj] >= zn - tol  # NaN: False
+                    rr += step
+                continue
+            if zn > g[ci, cj] + rim:
+                continue  # N is an obstacle's top (a bush): what lies behind it is its shadow
+            if H - (H - zl) * rn / r < zn - tol:
+                continue  # the beam passed under N (a canopy), not over a rim
+            grade = np.nan  # the ground's rise per metre toward N, from a return 0.8-3 m before it
+            rr = rn - 0.8
+            while rr > max(rn - 3.0, step):
+                ci, cj = _ray_cell(x0, y0, res, sx, sy, ux, uy, rr, n_x, n_y)
+                if ci >= 0 and not np.isnan(h[ci, cj]):
+                    grade = (zn - h[ci, cj]) / (rn - rr)
+                    break
+                rr -= step
+            if np.isnan(grade):  # none seen (the blind ring, sparse rings): from the robot's feet
+                grade = zn / rn
+            grade = min(max(grade, -0.3), 0.3)
+            # ... and below the ground around L as well (`local_ground`): a bump's top was N, and
+            # the grade up to it rose
+            out[i, j] = zl < min(zn + grade * (r - rn), g[i, j]) - drop
+
+
 def _ray_args(emap: ElevationMap, ground_m: NDArray[np.float32]) -> tuple:
     """The arguments `_gap_kernel` and `_front_kernel` open with: heights, the ground around each
     cell (NaN: no limit on the near side), `GAP_RIM_M`, the grid's origin and resolution, and the
@@ -397,6 +472,43 @@ def ground_in_front(
     hit = np.zeros(ii.shape[0], np.bool_)
     _front_kernel(*_ray_args(emap, ground_m), _band(emap)[0], ii.astype(np.int64), jj.astype(np.int64), hit)
     out[ii[hit], jj[hit]] = True
+    return out
+
+
+#: A drop seen into: its rim lies at most this far before the return from below it, along the
+#: ray [m]: wider than the worlds' widest hole (1.2 m) with its far wall.
+SEEN_REACH_M = 2.0
+#: ... and where its rim lies in the blind ring, the unseen run from the blind ring to the floor
+#: is at least this long [m]: level ground puts its rings there ~0.1 m apart.
+SEEN_SHADOW_M = 0.4
+
+
+def seen_into_cells(emap: ElevationMap, ground_m: NDArray[np.float32] | None = None) -> NDArray[np.bool_]:
+    """(n_x, n_y) cells holding a return from inside a drop seen into (ours): the lowest return
+    lies more than `DROP_M` below a near rim on its ray, within `SEEN_REACH_M` before it. The rim
+    is ground (within `GAP_RIM_M` of the ground around it), and the beam that returned from below
+    passed over it, not under it.
+
+    Against the ground around the cell (`local_ground`) alone, a window of tree canopies over a
+    downhill whose sparse grazing rings were the only ground lifted the ground 2.3 m above the
+    slope, and the slope 15-17 m out was a drop (eval route 4, map-upper-bound: 300-450 false cells
+    a scan and a stall). Measured from the rim the beam passed over, the slope falls as the
+    grade before the rim says it should, and the canopy lies above the beam."""
+    out = np.zeros(emap.shape, np.bool_)
+    H = float(emap.sensor_z_m)
+    if H <= 0 or emap.low_m is None:
+        return out
+    _seen_kernel(
+        *_ray_args(emap, ground_around(emap) if ground_m is None else ground_m),
+        np.ascontiguousarray(emap.low_m, dtype=np.float32),
+        H,
+        _band(emap)[0],
+        SEEN_REACH_M,
+        DROP_M,
+        emap.resolution_m,
+        SEEN_SHADOW_M,
+        out,
+    )
     return out
 
 

@@ -12,16 +12,17 @@ default mount (OS1-64 at 0.85 m): the cases the closed-loop runs met.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
 from semnav.control.obstacles import ObstacleMap, remember_holes
 from semnav.geometry import Pose2D
 from semnav.lidar_intake import IntakeSettings, lidar_intake
-from semnav.selection.collision import FootprintMap, footprint_max_map
+from semnav.selection.collision import DROP_M, FootprintMap, footprint_max_map
 from semnav.selection.elevation import ElevationMap, build_elevation_map
 from semnav.sim.classes import SimClass
-from semnav.sim.world import World, flat_world
+from semnav.sim.world import World, add_tree, flat_world
 
 from .real_scans import ROBOT_XY, Block, hole_scene, layout_config, scan_points, scene
 
@@ -145,10 +146,14 @@ def test_a_shallow_hole_seen_into_is_a_hole(monkeypatch: pytest.MonkeyPatch) -> 
     hole = (2.9, 4.5), (-0.8, 0.8)
     emap, fmap = maps(hole_scene(2.9, 0.5, 1.6, 0.8))
     assert emap.low_m is not None and np.nanmin(emap.low_m[box(emap, *hole)]) > -0.5  # its floor, seen
-    assert fmap.hole_cells is not None and fmap.hole_cells[box(emap, *hole)].mean() > 0.6
+    assert fmap.hole_cells is not None
+    found = fmap.hole_cells[box(emap, *hole)].mean()
+    assert found > 0.6
+    # With 0.42 the old rule found under half of it; the rule measured from the rim (the far wall's
+    # foot, its lowest returns 0.46 m down, still counts) finds clearly less than with 0.3.
     monkeypatch.setattr(collision, "DROP_M", 0.42)
     _, before = maps(hole_scene(2.9, 0.5, 1.6, 0.8))
-    assert before.hole_cells is not None and before.hole_cells[box(emap, *hole)].mean() < 0.5
+    assert before.hole_cells is not None and before.hole_cells[box(emap, *hole)].mean() < 0.9 * found
 
 
 def test_a_remembered_hole_keeps_its_edges_and_its_floor() -> None:
@@ -265,3 +270,30 @@ def test_a_remembered_hole_stays_put_while_the_robot_creeps() -> None:
         mem = remember(None, blank, ffar, pose, mem, 0.1 * k)
     after = odom_x(mem, pose)
     assert abs(after[0] - before[0]) <= 0.1 and abs(after[1] - before[1]) <= 0.1, (before, after)
+
+
+def test_a_downhill_under_tree_canopies_is_no_hole() -> None:
+    # Eval route 4 (map-upper-bound, repeat 0): 15-17 m out on a 10 % downhill under trees, the
+    # window's lowest returns were mostly canopies (the grazing rings on the slope are sparse), so
+    # the ground around read 0.6 m where the slope lay at -1.7 m, and every footprint there was a
+    # drop seen into: 300-450 false hole cells a scan, 61 recoveries and a stall. A drop is now
+    # measured from the rim its beam passed over as well; the canopies lie above the beams.
+    world = flat_world(60.0)
+    x = (np.arange(world.ground_m.shape[1]) + 0.5) * world.resolution_m - ROBOT_XY[0]
+    slope = np.where(x > 6.0, -0.1 * (x - 6.0), 0.0).astype(np.float32)[None, :]
+    world.ground_m += slope
+    world.surface_m += slope
+    for dx in (12.5, 14.0, 15.5, 17.0, 18.5):
+        for dy in np.arange(-7.0, 7.5, 1.75):
+            add_tree(world, ROBOT_XY[0] + dx, ROBOT_XY[1] + dy + 0.5 * (dx % 3), 0.15, 1.0, 1.8, 1.2)
+    emap, fmap = maps(world)
+    far = box(emap, (12.0, 19.0), (-7.0, 7.0))
+    assert emap.low_m is not None and fmap.hole is not None and fmap.hole_cells is not None
+    lifted = fmap.ground_m[far] - np.nanmin(emap.low_m[far])
+    assert np.nanmax(lifted) > 1.5  # the ground around reads above the slope, as on route 4
+    # The old test, the ground around alone: drops seen into out there.
+    low = cv2.erode(np.nan_to_num(emap.low_m, nan=np.inf), np.ones((fmap.kernel_cells,) * 2, np.uint8))
+    with np.errstate(invalid="ignore"):
+        old = (low < fmap.ground_m - DROP_M) & (fmap.z_max_m - low > DROP_M)
+    assert old[far].sum() > 50
+    assert not fmap.hole[far].any() and not fmap.hole_cells.any()
