@@ -491,9 +491,9 @@ def seen_into_cells(emap: ElevationMap, ground_m: NDArray[np.float32] | None = N
 
     Against the ground around the cell (`local_ground`) alone, a window of tree canopies over a
     downhill whose sparse grazing rings were the only ground lifted the ground 2.3 m above the
-    slope, and the slope 15-17 m out was a drop (eval route 4, map-upper-bound: 300-450 false cells
-    a scan and a stall). Measured from the rim the beam passed over, the slope falls as the
-    grade before the rim says it should, and the canopy lies above the beam."""
+    slope, and the slope 15-17 m out was a drop (eval episode map-upper-bound_route3_rep0:
+    300-450 false cells a scan and a stall). Measured from the rim the beam passed over, the
+    slope falls as the grade before the rim says it should, and the canopy lies above the beam."""
     out = np.zeros(emap.shape, np.bool_)
     H = float(emap.sensor_z_m)
     if H <= 0 or emap.low_m is None:

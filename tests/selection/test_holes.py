@@ -273,7 +273,7 @@ def test_a_remembered_hole_stays_put_while_the_robot_creeps() -> None:
 
 
 def test_a_downhill_under_tree_canopies_is_no_hole() -> None:
-    # Eval route 4 (map-upper-bound, repeat 0): 15-17 m out on a 10 % downhill under trees, the
+    # Episode map-upper-bound_route3_rep0 of the eval: 15-17 m out on a 10 % downhill under trees, the
     # window's lowest returns were mostly canopies (the grazing rings on the slope are sparse), so
     # the ground around read 0.6 m where the slope lay at -1.7 m, and every footprint there was a
     # drop seen into: 300-450 false hole cells a scan, 61 recoveries and a stall. A drop is now
