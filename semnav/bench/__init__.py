@@ -2,7 +2,8 @@
 
 A case module exposes `CASES: list[BenchCase]` and is listed in `CASE_MODULES`. The runner warms up
 each callable, then reports the median of repeated calls, interleaving fast path and baseline so
-that machine noise hits both alike.
+that machine noise hits both alike. A case that cannot run on this machine (`gpu_pipeline` without
+a CUDA device) raises `BenchSkipped`, and the table gives its reason in place of its figures.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ CASE_MODULES: list[str] = [
     "semnav.bench.cases_sim",
     "semnav.bench.cases_recording",
     "semnav.bench.cases_runtime",
+    "semnav.bench.cases_gpu",
 ]
 
 
@@ -37,6 +39,10 @@ class BenchContext:
 
 
 Fn = Callable[[], Any]
+
+
+class BenchSkipped(Exception):
+    """Raised by a case that cannot run on this machine (e.g. no GPU); its message says why."""
 
 
 @dataclass(frozen=True)
@@ -58,12 +64,15 @@ class BenchResult:
     baseline: str
     notes: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    skipped: str | None = None  # why the case did not run here (`BenchSkipped`); None: it ran
 
     @property
     def speedup(self) -> float:
         return self.baseline_ms / self.ms if self.ms > 0 else float("inf")
 
     def to_json(self) -> dict[str, Any]:
+        if self.skipped is not None:
+            return {"skipped": self.skipped, "baseline": self.baseline}
         out: dict[str, Any] = {"ms": self.ms, "baseline_ms": self.baseline_ms, "baseline": self.baseline}
         if self.notes:
             out["notes"] = self.notes
@@ -90,6 +99,13 @@ def median_ms(fn: Fn, repeats: int, warmup: int = 2) -> float:
 
 
 def run_case(case: BenchCase, ctx: BenchContext) -> BenchResult:
+    try:
+        return _run_case(case, ctx)
+    except BenchSkipped as exc:
+        return BenchResult(case.name, float("nan"), float("nan"), case.baseline, case.notes, skipped=str(exc))
+
+
+def _run_case(case: BenchCase, ctx: BenchContext) -> BenchResult:
     if case.custom is not None:
         d = dict(case.custom(ctx))
         ms, base_ms, base = float(d.pop("ms")), float(d.pop("baseline_ms")), str(d.pop("baseline"))
@@ -114,7 +130,10 @@ def run_case(case: BenchCase, ctx: BenchContext) -> BenchResult:
 def format_table(results: list[BenchResult]) -> str:
     rows = [("module", "ms", "baseline ms", "speed-up", "baseline")]
     for r in results:
-        rows.append((r.name, f"{r.ms:.3f}", f"{r.baseline_ms:.3f}", f"{r.speedup:.1f}x", r.baseline))
+        if r.skipped is not None:
+            rows.append((r.name, "-", "-", "-", f"skipped: {r.skipped}"))
+        else:
+            rows.append((r.name, f"{r.ms:.3f}", f"{r.baseline_ms:.3f}", f"{r.speedup:.1f}x", r.baseline))
     widths = [max(len(row[i]) for row in rows) for i in range(4)]
     lines = []
     for i, row in enumerate(rows):
@@ -122,7 +141,7 @@ def format_table(results: list[BenchResult]) -> str:
         lines.append("  ".join(cells))
         if i == 0:
             lines.append("  ".join("-" * w for w in widths) + "  " + "-" * 8)
-    notes = [f"  {r.name}: {r.notes}" for r in results if r.notes]
+    notes = [f"  {r.name}: {r.notes}" for r in results if r.notes and r.skipped is None]
     extras = [f"  {r.name}: {k} = {v}" for r in results for k, v in r.extra.items()]
     if notes or extras:
         lines.append("")
