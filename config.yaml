@@ -129,7 +129,7 @@ collision:
     mode: holes
     range_m: 12.0
     near_m: [3.0, 7.0]
-    hole_memory_s: 20.0       # found holes stay this long while scans could check them but find them no more (unchecked: no ageing), moved with odometry [s]
+    hole_memory_s: 20.0       # found holes stay this long through the blind ring, moved with odometry [s]
 
 selection:
   gamma: 0.8

@@ -394,9 +394,8 @@ class UnknownPolicy(Section):
     # the LiDAR sees flat ground in every footprint, so no return means a drop (hole, ditch) or a
     # shadow; inside near_m[0] lies its blind ring, beyond near_m[1] its rings are too far apart.
     near_m: tuple[float, float] = (3.0, 7.0)
-    # holes: the hole cells found stay for this long [s] of scans that could check them and do not
-    # find them again (a cell no scan can check does not age), moved with odometry, until a scan
-    # returns from one at ground level (semnav/control/obstacles.py). A hole 3-8 m ahead passes into the
+    # holes: the hole cells found stay for this long [s], moved with odometry, until a scan returns
+    # from one at ground level (runtime/tasks/observation.py). A hole 3-8 m ahead passes into the
     # blind ring, where no scan can see it, seconds before the robot reaches it; the local
     # planner's 3 s obstacle memory (elevation.memory_s) forgot it first: eval route 2, 152 s.
     hole_memory_s: float = Field(20.0, ge=0)
