@@ -239,11 +239,7 @@ def remember_holes(
     memory_s: float,
 ) -> ObstacleMap:
     """The hole cells of this scan (`cells`, `FootprintMap.hole_cells`) and those earlier scans
-    found, moved with odometry into `emap`'s grid. A remembered cell ages only while scans could
-    check it (it has a return, or its ray crosses ground seen past the blind ring before it) and
-    none finds it again; after `memory_s` of that it goes. A cell no scan can check stays: eval
-    episode straight-dwa_route2_rep1 turned in place for 20 s 4.3 m from a hole on a downhill,
-    where no ground before the hole was seen, the 20 s memory ran out, and it drove in at 63 s.
+    found within `memory_s`, moved with odometry into `emap`'s grid.
 
     The memory is points in the odometry frame (2 x 2 a found cell, `points_odom`) laid into each
     scan's grid. Resampling the last scan's grid instead rounded each scan's motion to whole cells:
@@ -305,14 +301,7 @@ def remember_holes(
         held &= cells | (count >= GAP_MIN_CELLS)
         seen[~held] = -np.inf
         stay = held.reshape(-1)[idx]  # the points of freed cells go
-        pts, pts_s, idx = pts[stay], pts_s[stay], idx[stay]
-        # A held cell this scan could not check (no return of its own, and no ground seen past the
-        # blind ring before it on its ray) keeps its age at zero: a hole does not go away unseen.
-        unseen = held & ~cells & ~np.isfinite(scan_h)
-        unchecked = unseen & ~(drop_band(emap) & ground_in_front(emap, ground_m, unseen))
-        fresh = unchecked.reshape(-1)[idx]
-        pts_s[fresh] = np.float32(now)
-        seen[unchecked] = np.float32(now)
+        pts, pts_s = pts[stay], pts_s[stay]
     fi, fj = np.nonzero(cells)
     if len(fi):  # 2 x 2 points a found cell: any cell of a later grid, turned or not, holds one
         q = res * np.array([[-0.25, -0.25], [-0.25, 0.25], [0.25, -0.25], [0.25, 0.25]])

@@ -207,22 +207,6 @@ def test_a_hole_stays_a_hole_inside_the_blind_ring() -> None:
     assert not (mem3.obstacle & np.isfinite(flat.height_m)).any()
 
 
-def test_a_hole_no_scan_can_check_does_not_age() -> None:
-    # Episode straight-dwa_route2_rep1 of the eval: the robot turned in place for 20 s 4.3 m from
-    # a hole on a downhill, where no scan saw the ground before the hole (nor found the hole); the
-    # 20 s memory ran out and it drove in at 63 s. A held cell ages only while a scan could check it.
-    first, fmap1 = maps(hole_scene(4.5, 0.7, 1.6, 0.8))
-    mem = remember(fmap1.hole_cells, first, fmap1, Pose2D(0.0, 0.0, 0.0), None, 0.0)
-    second, fmap2 = maps(hole_scene(1.5, 0.7, 1.6, 0.8))  # 3 m on: its near part in the blind ring
-    inside = box(second, (1.6, 2.6), (-0.6, 0.6))
-    assert fmap2.hole_cells is not None and not fmap2.hole_cells[inside].any()  # no scan finds it there
-    held0 = None
-    for t in np.arange(1.0, 31.0, 1.0):  # 30 s of scans from the same place, twice the memory
-        mem = remember(None, second, fmap2, Pose2D(3.0, 0.0, 0.0), mem, float(t))
-        held0 = mem.obstacle[inside].mean() if held0 is None else held0
-    assert held0 is not None and held0 > 0.5 and mem.obstacle[inside].mean() == held0
-
-
 def test_remembered_holes_move_with_odometry_and_stay_whole() -> None:
     # A 1.2 m square hole remembered at odom (5, 1); the robot then turns 35 deg and moves: the
     # hole lands where odometry puts it, every cell of it held (no gaps left by the turn).
