@@ -485,9 +485,11 @@ SEEN_SHADOW_M = 0.4
 
 def seen_into_cells(emap: ElevationMap, ground_m: NDArray[np.float32] | None = None) -> NDArray[np.bool_]:
     """(n_x, n_y) cells holding a return from inside a drop seen into (ours): the lowest return
-    lies more than `DROP_M` below a near rim on its ray, within `SEEN_REACH_M` before it. The rim
-    is ground (within `GAP_RIM_M` of the ground around it), and the beam that returned from below
-    passed over it, not under it.
+    lies more than `DROP_M` below the ground around it and below a near rim on its ray, within
+    `SEEN_REACH_M` before it (`_seen_kernel`). The rim is ground (within `GAP_RIM_M` of the ground
+    around it), and the beam that returned from below passed over it, not under it. Where the
+    ray's near side lies in the blind ring, the rim is the ground the robot stands on, and the
+    ground past the return must come back up to it (a far rim).
 
     Against the ground around the cell (`local_ground`) alone, a window of tree canopies over a
     downhill whose sparse grazing rings were the only ground lifted the ground 2.3 m above the
