@@ -17,13 +17,11 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import statistics
-import time
 from typing import Any
 
 import numpy as np
 
-from semnav.bench import BenchCase, BenchContext, BenchSkipped
+from semnav.bench import BenchCase, BenchContext, BenchSkipped, median_ms
 
 TARGET_MS = 25.0
 
@@ -37,17 +35,6 @@ def _cuda_or_skip() -> str:
             f"no CUDA device (torch {torch.__version__}, {build}: torch.cuda.is_available() is False)"
         )
     return torch.cuda.get_device_name(0)
-
-
-def _median_ms(fn: Any, repeats: int, warmup: int = 3) -> float:
-    for _ in range(warmup):
-        fn()
-    samples = []
-    for _ in range(max(1, repeats)):
-        t0 = time.perf_counter()
-        fn()
-        samples.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(samples)
 
 
 def measure(ctx: BenchContext) -> dict[str, Any]:
@@ -98,9 +85,9 @@ def measure(ctx: BenchContext) -> dict[str, Any]:
         return cv2.resize(cost_image(probs, costs), frame.shape[1::-1], interpolation=cv2.INTER_NEAREST)
 
     reps = 5 if ctx.quick else max(ctx.repeats, 20)
-    ms = _median_ms(lambda: (clipseg(), navae()), reps)
-    base_ms = _median_ms(lambda: (standard_clipseg(), navae()), reps)
-    clip_ms, navae_ms = _median_ms(clipseg, reps), _median_ms(navae, reps)
+    ms = median_ms(lambda: (clipseg(), navae()), reps, warmup=3)
+    base_ms = median_ms(lambda: (standard_clipseg(), navae()), reps, warmup=3)
+    clip_ms, navae_ms = median_ms(clipseg, reps, warmup=3), median_ms(navae, reps, warmup=3)
     return {
         "ms": ms,
         "baseline_ms": base_ms,

@@ -46,7 +46,8 @@ How this module applies the equation
   the LiDAR sees flat ground in every footprint, so that a footprint with no return is a drop
   (a hole, a ditch: a negative obstacle shows only as the shadow beyond its rim) or the shadow of
   an obstacle; ``holes`` makes a footprint collide where `FootprintMap.hole` finds a drop in it (cells the
-  LiDAR would have put a ring on had the ground been there, `gap_cells`), known or not: a hole
+  LiDAR would have put a ring on had the ground been there, `gap_cells`, or a return from below a
+  rim its beam passed over, `seen_into_cells`), known or not: a hole
   narrower than the footprint leaves returns around it. Points off the map are unknown.
 * Only climbs are tested (theta > theta_max, signed as in the paper); drops are not.
 """
@@ -256,6 +257,20 @@ def _on_arc(h, ci, cj):  # pragma: no cover - compiled
 
 
 @njit
+def _grade_before(h, x0, y0, res, sx, sy, ux, uy, rn, zn, back_m, n_x, n_y):  # pragma: no cover - compiled
+    """The ground's rise per metre toward a near side N (range rn, height zn) along the ray (ux,
+    uy), from the first known cell 0.8 m to `back_m` before it; NaN where none is known."""
+    step = 0.5 * res
+    rr = rn - 0.8
+    while rr > max(rn - back_m, step):
+        ci, cj = _ray_cell(x0, y0, res, sx, sy, ux, uy, rr, n_x, n_y)
+        if ci >= 0 and not np.isnan(h[ci, cj]):
+            return (zn - h[ci, cj]) / (rn - rr)
+        rr -= step
+    return np.nan
+
+
+@njit
 def _gap_kernel(
     h, g, rim, x0, y0, res, sx, sy, H, d_el, r_lo, r_hi, reach, tol, out
 ):  # pragma: no cover - compiled
@@ -288,14 +303,8 @@ def _gap_kernel(
                 rr -= step
             if rn < 0 or zn >= H or zn > g[ci, cj] + rim or not _on_arc(h, ci, cj):
                 continue  # nothing before it, or N is an obstacle's top (its shadow), or a lone return
-            grade = 0.0  # the ground's rise per metre toward N, from a known cell ~1 m before it
-            rr = rn - 0.8
-            while rr > max(rn - 2.0, step):
-                ci, cj = _ray_cell(x0, y0, res, sx, sy, ux, uy, rr, n_x, n_y)
-                if ci >= 0 and not np.isnan(h[ci, cj]):
-                    grade = min(max((zn - h[ci, cj]) / (rn - rr), -0.3), 0.3)
-                    break
-                rr -= step
+            grade = _grade_before(h, x0, y0, res, sx, sy, ux, uy, rn, zn, 2.0, n_x, n_y)  # toward N
+            grade = 0.0 if np.isnan(grade) else min(max(grade, -0.3), 0.3)
             rf = -1.0  # F: the first known cell after it
             rr = r + step
             while rr <= r + reach:
@@ -372,8 +381,8 @@ def _seen_kernel(
     past a near rim N on its ray. Back from L the walk passes unknown cells (the rim's shadow) and
     returns within drop / 2 of z_l (the drop's floor) up to the first other return: N. z_l lies
     more than `drop` below N carried on at the ground's grade before it, and below the ground
-    around L (g there); N is ground (no more than `rim` above g there), and the beam that returned from L passed over it (within `tol`), not
-    under it (a canopy). Where the walk reaches the blind ring (past r_lo, within `reach`) over
+    around L (g there); N is ground (no more than `rim` above g there), and the beam that returned
+    from L passed over it (within `tol`), not under it (a canopy). Where the walk reaches the blind ring (past r_lo, within `reach`) over
     unknown cells at least `shadow` long, N is the ground the robot stands on (z = 0, or the ground
     around L where that is lower: a downhill), and the ground past L comes back up to it within
     `reach` (a far rim). A return counts as the floor where its cell's lowest return does (a far
@@ -425,14 +434,7 @@ def _seen_kernel(
                 continue  # N is an obstacle's top (a bush): what lies behind it is its shadow
             if H - (H - zl) * rn / r < zn - tol:
                 continue  # the beam passed under N (a canopy), not over a rim
-            grade = np.nan  # the ground's rise per metre toward N, from a return 0.8-3 m before it
-            rr = rn - 0.8
-            while rr > max(rn - 3.0, step):
-                ci, cj = _ray_cell(x0, y0, res, sx, sy, ux, uy, rr, n_x, n_y)
-                if ci >= 0 and not np.isnan(h[ci, cj]):
-                    grade = (zn - h[ci, cj]) / (rn - rr)
-                    break
-                rr -= step
+            grade = _grade_before(h, x0, y0, res, sx, sy, ux, uy, rn, zn, 3.0, n_x, n_y)  # toward N
             if np.isnan(grade):  # none seen (the blind ring, sparse rings): from the robot's feet
                 grade = zn / rn
             grade = min(max(grade, -0.3), 0.3)
@@ -442,7 +444,7 @@ def _seen_kernel(
 
 
 def _ray_args(emap: ElevationMap, ground_m: NDArray[np.float32]) -> tuple:
-    """The arguments `_gap_kernel` and `_front_kernel` open with: heights, the ground around each
+    """The arguments `_gap_kernel`, `_front_kernel` and `_seen_kernel` open with: heights, the ground around each
     cell (NaN: no limit on the near side), `GAP_RIM_M`, the grid's origin and resolution, and the
     sensor's place."""
     sx, sy = emap.sensor_xy_m
